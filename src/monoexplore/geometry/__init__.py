@@ -1,0 +1,1 @@
+"""Maths and types shared by every layer: rotations, rigid transforms, the camera model."""
