@@ -3,3 +3,42 @@
 Ground truth lives here. The autonomy stack (slam, fusion, control, explore) must never import
 this package; import-linter enforces it.
 """
+
+from monoexplore.world.loader import (
+    HULL_RADIUS_M,
+    builtin_rooms,
+    load_room,
+    room_from_dict,
+    room_from_yaml,
+    room_to_dict,
+)
+from monoexplore.world.room import (
+    BoxObstacle,
+    CylinderObstacle,
+    Lighting,
+    Obstacle,
+    Room,
+    StartPose,
+    Texture,
+    WallOverride,
+)
+from monoexplore.world.textures import generate_texture, surface_seed
+
+__all__ = [
+    "HULL_RADIUS_M",
+    "BoxObstacle",
+    "CylinderObstacle",
+    "Lighting",
+    "Obstacle",
+    "Room",
+    "StartPose",
+    "Texture",
+    "WallOverride",
+    "builtin_rooms",
+    "generate_texture",
+    "load_room",
+    "room_from_dict",
+    "room_from_yaml",
+    "room_to_dict",
+    "surface_seed",
+]
