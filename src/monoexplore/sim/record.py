@@ -154,3 +154,25 @@ def record_dataset(
         "max_tracking_error_m": round(worst, 3),
     }
 
+
+
+def main_job(room_spec: str | Path, out_dir: str | Path, seed: int = 1) -> dict:
+    """The README's main job until the autonomous mission lands: fly the 60 s survey of a
+    room, record it, and draw the flown path over the true floor plan plus camera frames."""
+    from monoexplore.dataset import EurocDataset
+    from monoexplore.geometry.transforms import quat_to_rpy
+    from monoexplore.viz.plots import plot_trajectory, save_mosaic
+
+    out = Path(out_dir)
+    room = load_room(room_spec)
+    summary = record_dataset(room, "survey", 60.0, out / "dataset", seed=seed, progress=True)
+    ds = EurocDataset(out / "dataset")
+    gt = ds.groundtruth()
+    yaw = np.array([quat_to_rpy(tuple(q))[2] for q in gt.quats_xyzw])
+    plot_trajectory(room, gt.positions, yaw, out / "trajectory.png",
+                    f"{room.name}: scripted survey (simulator ground truth)")  # fmt: skip
+    picks = np.linspace(0, len(ds) - 1, 4).astype(int)
+    save_mosaic([ds.load_image(int(i)) for i in picks], out / "camera.png")
+    summary.update(trajectory_png=str(out / "trajectory.png"), camera_png=str(out / "camera.png"))
+    (out / "summary.json").write_text(__import__("json").dumps(summary, indent=2))
+    return summary
