@@ -1,0 +1,192 @@
+"""Parameters of the exploration manager (thesis §3.3, §5.2-5.3), one frozen tree.
+
+Defaults are the thesis's where it states them; where it does not, the choice is marked
+"(ours)" and explained in ``docs/explore.md``. Load from a mapping with
+``monoexplore.config.from_mapping(ExploreConfig, data)``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from monoexplore.errors import ConfigError
+
+
+class StrategyKind(enum.StrEnum):
+    """Which exploration strategy the :class:`~monoexplore.explore.planner.Planner` runs."""
+
+    DYNAMIC = "dynamic"  # thesis §5.3.1 (the chosen strategy)
+    CIRCLE = "circle"  # thesis §5.3, Fig. 5.7 (a)
+    STAR = "star"  # Fig. 5.7 (b)
+    DOUBLE_HALF_STAR = "double_half_star"  # Fig. 5.7 (c)
+    NEAREST_FRONTIER = "nearest_frontier"  # Yamauchi 1997 baseline
+
+
+class DistanceMethod(enum.StrEnum):
+    """Distance transform used by the planner (both are kept; see ``distance.py``)."""
+
+    EDT = "edt"  # exact Euclidean (SciPy), fast: the default
+    DRA = "dra"  # dead-reckoning, thesis Algorithm 4 (readable, slow pure Python)
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class CloudFilterConfig:
+    """§5.2.2: radius outlier removal then a pass-through on z (map frame)."""
+
+    radius_m: float = 0.2  # (ours) PCL RadiusOutlierRemoval search radius
+    min_neighbours: int = 2  # (ours) other points needed within radius_m to keep a point
+    z_min_m: float = 0.2  # thesis: drop points under 0.2 m
+    z_max_m: float = 3.0  # thesis: drop points over 3 m
+
+    def __post_init__(self) -> None:
+        _positive("cloud_filter.radius_m", self.radius_m)
+        if self.min_neighbours < 0:
+            raise ConfigError(
+                f"cloud_filter.min_neighbours must be >= 0, got {self.min_neighbours}"
+            )
+        if not self.z_min_m < self.z_max_m:
+            raise ConfigError("cloud_filter.z_min_m must be below cloud_filter.z_max_m")
+
+
+@dataclass(frozen=True, slots=True)
+class GridConfig:
+    """The occupancy grid (``nav_msgs/OccupancyGrid`` semantics, rows = y, cols = x).
+
+    The default covers 20 m x 20 m centred on the take-off point, so any room up to 10 m
+    across fits whatever the take-off position inside it.
+    """
+
+    resolution_m: float = 0.1  # (ours) the thesis does not state its cell size
+    width_cells: int = 200
+    height_cells: int = 200
+    origin_xy_m: tuple[float, float] = (-10.0, -10.0)  # map-frame corner of cell (0, 0)
+    density_probabilities: tuple[float, ...] = (0.1, 0.4, 0.7, 1.0)  # eq. 5.3: 1, 2, 3, >3 pts
+    occupied_threshold: float = 1.0 / 3.0  # thesis: obstacle if probability > 1/3
+
+    def __post_init__(self) -> None:
+        _positive("grid.resolution_m", self.resolution_m)
+        if self.width_cells < 3 or self.height_cells < 3:
+            raise ConfigError("grid.width_cells and grid.height_cells must be >= 3")
+        probs = self.density_probabilities
+        if not probs or any(not 0.0 <= p <= 1.0 for p in probs):
+            raise ConfigError("grid.density_probabilities must be probabilities in [0, 1]")
+        if list(probs) != sorted(probs):
+            raise ConfigError("grid.density_probabilities must not decrease with the count")
+        if not 0.0 <= self.occupied_threshold < 1.0:
+            raise ConfigError("grid.occupied_threshold must be in [0, 1)")
+
+
+@dataclass(frozen=True, slots=True)
+class RaycastConfig:
+    """§5.2.2 / Algorithm 2: free space from Bresenham rays over the camera's field of view."""
+
+    fov_deg: float = 80.0  # thesis: 40 deg left to 40 deg right
+    ray_step_deg: float = 1.0  # thesis: one ray per degree
+    max_range_m: float | None = None  # thesis: rays run to the end of the grid
+
+    def __post_init__(self) -> None:
+        _positive("raycast.fov_deg", self.fov_deg)
+        _positive("raycast.ray_step_deg", self.ray_step_deg)
+        if self.max_range_m is not None:
+            _positive("raycast.max_range_m", self.max_range_m)
+
+
+@dataclass(frozen=True, slots=True)
+class VisitedConfig:
+    """§5.2.3: a square of the drone's size centred on each pose is visited."""
+
+    side_m: float = 0.7
+
+    def __post_init__(self) -> None:
+        _positive("visited.side_m", self.side_m)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetConfig:
+    """§5.3.1: First-Fitting-Cell candidates and the utility functions (eqs. 5.5-5.8)."""
+
+    safety_distance_m: float = 1.2  # thesis: never target a cell closer than 1.2 m to an object
+    theta_obj_m: float = 1.2  # (ours) eq. 5.5 preferred distance from objects
+    theta_unk_m: float = 0.5  # (ours) eq. 5.5 preferred distance from unknown space
+    fov_sector_deg: float = 80.0  # light-grey sector of Fig. 5.8 (the camera's field of view)
+    forward_sector_deg: float = 180.0  # grey sector: the whole half-plane in front
+    path_clearance_m: float = 0.6  # (ours) an FFC ray stops where it passes closer than this
+    require_known_free: bool = True  # (ours) an FFC ray stops at the first unknown cell
+    no_explore_radius_m: float = 0.5  # (ours) exclusion disc around tracking-loss positions
+    fallback_radius_m: float = 0.5  # thesis: fixed circle (the first dynamic strategy's 50 cm)
+    fallback_yaw_offset_deg: float = 45.0  # thesis: current orientation +- pi/4
+    utility_epsilon_m3: float = 1.25e-4  # (ours) floor of |d_obj * d_unk^2| in eq. 5.6
+    forward_half_angle_deg: float = 45.0  # (ours) FORWARD if the move is within this of yaw
+
+    def __post_init__(self) -> None:
+        for name in ("safety_distance_m", "fov_sector_deg", "forward_sector_deg",
+                     "fallback_radius_m", "utility_epsilon_m3", "no_explore_radius_m"):
+            _positive(f"targets.{name}", getattr(self, name))
+        if not self.fov_sector_deg <= self.forward_sector_deg <= 360.0:
+            raise ConfigError("targets: need fov_sector_deg <= forward_sector_deg <= 360")
+        if self.path_clearance_m > self.safety_distance_m:
+            raise ConfigError("targets.path_clearance_m must not exceed safety_distance_m")
+
+
+@dataclass(frozen=True, slots=True)
+class OrientationConfig:
+    """§5.3.1 'next target orientation': Algorithm 5, eq. 5.9 and Algorithm 6."""
+
+    half_window_deg: int = 30  # Algorithm 5: gamma in [-pi/6, pi/6]
+    occlusion_ratio: float = 5.0  # one half at least five times more occluded than the other
+    view_range_m: float | None = None  # (ours) None: a line of sight runs to the grid's edge
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.half_window_deg <= 179:
+            raise ConfigError("orientation.half_window_deg must be in 1..179")
+        if self.occlusion_ratio < 1.0:
+            raise ConfigError("orientation.occlusion_ratio must be >= 1")
+        if self.view_range_m is not None:
+            _positive("orientation.view_range_m", self.view_range_m)
+
+
+@dataclass(frozen=True, slots=True)
+class StaticConfig:
+    """§5.3 static paths (Fig. 5.7): 45 deg turns and a configurable step."""
+
+    step_m: float = 0.5  # thesis: "a given step, configurable before launch" (value ours)
+    turn_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        _positive("static.step_m", self.step_m)
+        _positive("static.turn_deg", self.turn_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class FrontierConfig:
+    """Nearest-frontier baseline (Yamauchi 1997; thesis §3.3.2 'frontier based')."""
+
+    min_frontier_size_m: float = 0.65  # thesis: about the drone width (0.52 m) + 10-15 cm
+    clearance_m: float = 1.2  # path and target clearance; the planner's safety distance
+
+    def __post_init__(self) -> None:
+        _positive("frontier.min_frontier_size_m", self.min_frontier_size_m)
+        _positive("frontier.clearance_m", self.clearance_m)
+
+
+@dataclass(frozen=True, slots=True)
+class ExploreConfig:
+    """Everything the exploration manager needs; thesis defaults."""
+
+    strategy: StrategyKind = StrategyKind.DYNAMIC
+    distance_method: DistanceMethod = DistanceMethod.EDT
+    cloud_filter: CloudFilterConfig = field(default_factory=CloudFilterConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    raycast: RaycastConfig = field(default_factory=RaycastConfig)
+    visited: VisitedConfig = field(default_factory=VisitedConfig)
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    orientation: OrientationConfig = field(default_factory=OrientationConfig)
+    static: StaticConfig = field(default_factory=StaticConfig)
+    frontier: FrontierConfig = field(default_factory=FrontierConfig)

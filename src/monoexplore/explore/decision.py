@@ -1,0 +1,124 @@
+"""One planning decision: target position, orientation, translation and rotation direction.
+
+The dynamic strategy of thesis §5.3.1 assembled from its parts, and the ``Strategy`` message
+(§5.3.2, DESIGN §3) that carries a decision to the drone side.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from monoexplore.explore.config import ExploreConfig
+from monoexplore.explore.frontier import nearest_frontier
+from monoexplore.explore.grid import DronePose
+from monoexplore.explore.orientation import (
+    OrientationKind,
+    choose_orientation,
+    fallback_orientation,
+    good_orientations,
+    rotation_direction,
+    translation_direction,
+)
+from monoexplore.explore.raycast import lines_of_sight_hit
+from monoexplore.explore.targets import PlanningMaps, TargetKind, choose_target
+from monoexplore.messages import Direction, DroneState, Header, Rotation, Strategy
+
+
+class DecisionKind(enum.StrEnum):
+    FOV = TargetKind.FOV.value
+    FORWARD = TargetKind.FORWARD.value
+    BACKWARD = TargetKind.BACKWARD.value
+    FALLBACK = TargetKind.FALLBACK.value
+    FRONTIER = "frontier"
+    STATIC = "static"
+    NONE = "none"  # nothing safe to do (or the static path is finished): hover
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    kind: DecisionKind
+    x: float
+    y: float
+    z: float
+    yaw_deg: int  # target orientation, degrees in (-180, 180]
+    direction: Direction = Direction.FORWARD
+    rot: Rotation = Rotation.ANTICLOCKWISE
+    utility: float = math.nan
+    orientation: OrientationKind | None = None
+    path_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # frontier only
+
+    @property
+    def is_action(self) -> bool:
+        return self.kind is not DecisionKind.NONE
+
+    def to_strategy(self, header: Header, altitude_m: float) -> Strategy:
+        """SENDING_ACTION with the target, or DRONE_HOVERING at the pose when there is none."""
+        state = DroneState.SENDING_ACTION if self.is_action else DroneState.DRONE_HOVERING
+        return Strategy(header, state, self.x, self.y, self.z, math.radians(self.yaw_deg),
+                        altitude_m, self.direction, self.yaw_deg, self.rot)
+
+
+def signed_deg(deg: float) -> int:
+    """Integer degrees wrapped to (-180, 180]."""
+    d = round(deg) % 360
+    return d - 360 if d > 180 else d
+
+
+def hover(pose: DronePose) -> Decision:
+    return Decision(DecisionKind.NONE, pose.x, pose.y, pose.z, signed_deg(pose.yaw_deg))
+
+
+def _view_cells(cfg: ExploreConfig, maps: PlanningMaps) -> int | None:
+    vr = cfg.orientation.view_range_m
+    return None if vr is None else int(vr / maps.geometry.resolution_m)
+
+
+def _finish(maps, cfg, pose, kind, row, col, deg, **extra) -> Decision:
+    """Shared tail: rotation direction (Algorithm 6) from the current cell, translation type."""
+    x, y = maps.geometry.centre_of(row, col)
+    here = maps.geometry.cell_of(pose.x, pose.y)
+    features_on = lines_of_sight_hit(maps.obstacle, maps.table, maps.geometry, here,
+                                     _view_cells(cfg, maps))
+    rot = rotation_direction(features_on, round(pose.yaw_deg) % 360, deg)
+    direction = translation_direction(pose.x, pose.y, pose.yaw, x, y,
+                                      cfg.targets.forward_half_angle_deg)
+    return Decision(kind, x, y, pose.z, signed_deg(deg), direction, rot, **extra)
+
+
+def decide_dynamic(maps: PlanningMaps, pose: DronePose, cfg: ExploreConfig) -> Decision:
+    """Thesis §5.3.1: target by FFC + utilities, orientation by Algorithm 5 / eq. 5.9 (or
+    current +- pi/4 for the fallback), rotation by Algorithm 6."""
+    target = choose_target(maps, pose, cfg.targets)
+    if target.kind is TargetKind.NONE:
+        return hover(pose)
+    valid = lines_of_sight_hit(maps.obstacle, maps.table, maps.geometry,
+                               (target.row, target.col), _view_cells(cfg, maps))
+    if target.kind is TargetKind.FALLBACK:
+        deg = fallback_orientation(valid, pose.yaw_deg, cfg.targets.fallback_yaw_offset_deg,
+                                   cfg.raycast.fov_deg / 2.0)
+        okind = None
+    else:
+        o = cfg.orientation
+        good = good_orientations(valid, o.half_window_deg, o.occlusion_ratio)
+        deg, okind = choose_orientation(valid, good, pose.yaw_deg)
+    return _finish(maps, cfg, pose, DecisionKind(target.kind.value), target.row, target.col,
+                   deg, utility=target.utility, orientation=okind)
+
+
+def decide_frontier(
+    maps: PlanningMaps, unknown: np.ndarray, pose: DronePose, cfg: ExploreConfig
+) -> Decision:
+    """Nearest-frontier baseline: go to the frontier, look towards its unknown side."""
+    start = maps.geometry.cell_of(pose.x, pose.y)
+    if not maps.geometry.inside(*start):
+        return hover(pose)
+    plan = nearest_frontier(maps, unknown, start, cfg.frontier)
+    if plan is None:
+        return hover(pose)
+    path = np.array([maps.geometry.centre_of(r, c) for r, c in plan.path_cells]).reshape(-1, 2)
+    return _finish(maps, cfg, pose, DecisionKind.FRONTIER, plan.row, plan.col, plan.look_deg,
+                   utility=-plan.path_length_m, path_xy=path)

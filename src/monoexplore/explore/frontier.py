@@ -1,0 +1,114 @@
+"""Nearest-frontier baseline (Yamauchi 1997; thesis §3.3.2 'frontier based', Fig. 3.14).
+
+Frontier cells are known free cells next to unknown ones; 8-connected frontier cells form a
+region; regions smaller than about the drone's width plus 10-15 cm are dropped. The drone
+goes to the region with the shortest obstacle-free path (Dijkstra on the 8-connected grid of
+cells with enough clearance, SciPy ``csgraph``), to that region's nearest reachable cell.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from monoexplore.explore.config import FrontierConfig
+from monoexplore.explore.targets import PlanningMaps
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+_STEPS = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0)))
+
+
+@dataclass(frozen=True, slots=True)
+class FrontierPlan:
+    row: int
+    col: int
+    path_cells: np.ndarray  # (n, 2) (row, col) from the drone's cell to the target
+    path_length_m: float
+    look_deg: int  # towards the unknown side of the frontier
+    regions: int  # frontier regions that passed the size filter
+
+
+def frontier_cells(known_free: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+    """Known free cells 8-adjacent to at least one unknown cell."""
+    return known_free & ndimage.binary_dilation(unknown, structure=_EIGHT)
+
+
+def frontier_regions(frontier: np.ndarray, min_cells: int) -> tuple[np.ndarray, int]:
+    """Label 8-connected frontier regions; regions under ``min_cells`` cells get label 0."""
+    labels, n = ndimage.label(frontier, structure=_EIGHT)
+    if n == 0:
+        return labels, 0
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    keep = sizes >= min_cells
+    keep[0] = False
+    remap = np.zeros(n + 1, dtype=np.int64)
+    remap[keep] = np.arange(1, int(keep.sum()) + 1)
+    return remap[labels], int(keep.sum())
+
+
+def grid_graph(traversable: np.ndarray) -> sparse.csr_matrix:
+    """Undirected 8-connected graph over traversable cells; edge weight = step length (cells)."""
+    h, w = traversable.shape
+    idx = np.arange(h * w).reshape(h, w)
+    src, dst, wts = [], [], []
+    for dr, dc, length in _STEPS:
+        r0, r1 = max(0, -dr), h - max(0, dr)
+        c0, c1 = max(0, -dc), w - max(0, dc)
+        a = traversable[r0:r1, c0:c1] & traversable[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
+        src.append(idx[r0:r1, c0:c1][a])
+        dst.append(idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][a])
+        wts.append(np.full(int(a.sum()), length))
+    s, d, wt = np.concatenate(src), np.concatenate(dst), np.concatenate(wts)
+    return sparse.csr_matrix((wt, (s, d)), shape=(h * w, h * w))
+
+
+def path_to(predecessors: np.ndarray, target: int, width: int) -> np.ndarray:
+    """Walk Dijkstra's predecessors back from ``target``; (n, 2) (row, col), start first."""
+    out = [target]
+    while predecessors[out[-1]] >= 0:
+        out.append(int(predecessors[out[-1]]))
+    flat = np.array(out[::-1])
+    return np.stack([flat // width, flat % width], axis=1)
+
+
+def look_towards_unknown(unknown: np.ndarray, row: int, col: int) -> int:
+    """Heading (deg) from a frontier cell towards the mean of its unknown 8-neighbours."""
+    h, w = unknown.shape
+    dr, dc = np.mgrid[-1:2, -1:2]
+    rr, cc = row + dr, col + dc
+    ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    sel = np.zeros_like(ok)
+    sel[ok] = unknown[rr[ok], cc[ok]]
+    if not sel.any():
+        return 0
+    return round(math.degrees(math.atan2(dr[sel].mean(), dc[sel].mean()))) % 360
+
+
+def nearest_frontier(
+    maps: PlanningMaps, unknown: np.ndarray, start: tuple[int, int], cfg: FrontierConfig
+) -> FrontierPlan | None:
+    """The nearest (by path length) reachable cell of a large-enough frontier region."""
+    geo = maps.geometry
+    safe = (maps.known_free | maps.visited) & ~maps.obstacle & (maps.dist_obj_m >= cfg.clearance_m)
+    trav = safe.copy()
+    trav[start] = True  # the drone may start from a cell that is no longer safe
+    min_cells = math.ceil(cfg.min_frontier_size_m / geo.resolution_m - 1e-9)
+    front = frontier_cells(maps.known_free, unknown) & ~maps.visited & ~maps.no_explore
+    labels, n_regions = frontier_regions(front, min_cells)
+    goal = (labels > 0) & safe
+    if not goal.any():
+        return None
+    s = start[0] * geo.width + start[1]
+    dist, pred = csgraph.dijkstra(grid_graph(trav), directed=False, indices=s,
+                                  return_predecessors=True)
+    dist = np.where(goal.ravel(), dist, np.inf)
+    t = int(np.argmin(dist))
+    if not np.isfinite(dist[t]):
+        return None
+    row, col = divmod(t, geo.width)
+    return FrontierPlan(row, col, path_to(pred, t, geo.width), float(dist[t]) * geo.resolution_m,
+                        look_towards_unknown(unknown, row, col), n_regions)

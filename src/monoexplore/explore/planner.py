@@ -1,0 +1,162 @@
+"""The exploration manager's facade: ``update(cloud, pose)`` then ``decide(pose) -> Strategy``.
+
+A plain object (no bus, no thread): a node wraps it. Every public method takes the one lock,
+so a rescale (§5.2.4) never interleaves with a map update or a decision.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from monoexplore.errors import SensorError
+from monoexplore.explore.cloud_filter import filter_cloud
+from monoexplore.explore.config import ExploreConfig, StrategyKind
+from monoexplore.explore.decision import (
+    Decision,
+    DecisionKind,
+    decide_dynamic,
+    decide_frontier,
+    hover,
+    signed_deg,
+)
+from monoexplore.explore.distance import DistanceMaps
+from monoexplore.explore.grid import DronePose
+from monoexplore.explore.occupancy import OccupancyMap
+from monoexplore.explore.raycast import table_for
+from monoexplore.explore.rescale import check_rescale
+from monoexplore.explore.static_strategies import StaticPlan
+from monoexplore.explore.targets import PlanningMaps, grid_diagonal_m
+from monoexplore.explore.visited import VisitedMap
+from monoexplore.messages import GridCells, Header, OccupancyGrid, PointCloud, PoseStamped, Strategy
+
+PoseLike = DronePose | PoseStamped
+CloudLike = np.ndarray | PointCloud
+
+
+def as_pose(pose: PoseLike) -> DronePose:
+    return pose if isinstance(pose, DronePose) else DronePose.from_pose_stamped(pose)
+
+
+class Planner:
+    """Occupancy + visited grids, distance maps, and the configured strategy."""
+
+    def __init__(self, config: ExploreConfig | None = None, frame_id: str = "map") -> None:
+        self.config = config or ExploreConfig()
+        self.frame_id = frame_id
+        self.occupancy = OccupancyMap(self.config.grid, self.config.raycast)
+        geo = self.occupancy.geometry
+        t = self.config.targets
+        self.visited = VisitedMap(geo, self.config.visited.side_m, t.no_explore_radius_m)
+        self.distances = DistanceMaps(self.config.distance_method, geo.resolution_m)
+        self._table = table_for(geo)
+        self._static: StaticPlan | None = None
+        self._last_cloud = np.zeros((0, 0))  # unchanged SLAM maps are not filtered again
+        self._lock = threading.RLock()
+        self._seq = 0
+        self.last_decision: Decision | None = None
+        self.decision_ms: list[float] = []
+
+    # --- inputs -------------------------------------------------------------------------------
+    def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None) -> bool:
+        """New map points (the whole current SLAM map, map frame) and/or a new fused pose.
+
+        The cloud is filtered (§5.2.2) and replaces the obstacle layer; the pose adds the free
+        cells seen over the camera's field of view and the visited square. True if the
+        occupancy grid changed.
+        """
+        with self._lock:
+            changed = False
+            if cloud is not None:
+                changed |= self._set_cloud(cloud)
+            if pose is not None:
+                p = as_pose(pose)
+                changed |= self.occupancy.integrate_view(p)
+                self.visited.mark(p)
+            return changed
+
+    def _set_cloud(self, cloud: CloudLike) -> bool:
+        """Filter and grid a new SLAM map; an unchanged map is not filtered again."""
+        pts = np.asarray(cloud.points if isinstance(cloud, PointCloud) else cloud)
+        if pts.shape == self._last_cloud.shape and np.array_equal(pts, self._last_cloud):
+            return False
+        filtered = filter_cloud(pts, self.config.cloud_filter)  # raises before any change
+        self._last_cloud = pts.copy()
+        return self.occupancy.set_points(filtered)
+
+    def rescale(self, fixed_point: tuple[float, ...], factor: float) -> None:
+        """§5.2.4: the SLAM scale changed by ``factor`` about ``fixed_point`` (map frame)."""
+        fixed = check_rescale(fixed_point, factor)
+        with self._lock:
+            self.occupancy.rescale(fixed, factor)
+            self._last_cloud = np.zeros((0, 0))
+            self.visited.rescale(fixed, factor)
+            if self._static is not None:
+                self._static.rescale(fixed, factor)
+
+    def tracking_lost(self, x: float, y: float) -> None:
+        """§5.3.2: save a tracking-loss position as not explorable."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise SensorError(f"tracking-loss position must be finite, got ({x}, {y})")
+        with self._lock:
+            self.visited.add_no_explore(x, y)
+
+    # --- decision -----------------------------------------------------------------------------
+    def maps(self) -> PlanningMaps:
+        """Snapshot of the layers a decision reads (distance maps refreshed if stale)."""
+        with self._lock:
+            occ = self.occupancy
+            self.distances.update(occ.obstacle, occ.unknown, occ.version)
+            cap = grid_diagonal_m(occ.geometry)
+            return PlanningMaps(
+                occ.geometry, self._table, occ.obstacle.copy(), occ.known_free,
+                self.visited.visited.copy(), self.visited.no_explore.copy(),
+                np.minimum(self.distances.obstacle_m, cap),
+                np.minimum(self.distances.unknown_m, cap),
+            )
+
+    def plan(self, pose: PoseLike) -> Decision:
+        """The next action for the configured strategy (a :class:`Decision`)."""
+        p = as_pose(pose)
+        with self._lock:
+            t0 = time.perf_counter()
+            decision = self._plan(p)
+            self.decision_ms.append((time.perf_counter() - t0) * 1e3)
+            self.last_decision = decision
+            return decision
+
+    def _plan(self, p: DronePose) -> Decision:
+        kind = self.config.strategy
+        if kind is StrategyKind.DYNAMIC:
+            return decide_dynamic(self.maps(), p, self.config)
+        if kind is StrategyKind.NEAREST_FRONTIER:
+            return decide_frontier(self.maps(), self.occupancy.unknown, p, self.config)
+        if self._static is None:
+            self._static = StaticPlan(kind, p, self.config.static)
+        wp = self._static.next()
+        if wp is None:
+            return hover(p)
+        return Decision(DecisionKind.STATIC, wp.x, wp.y, p.z, signed_deg(math.degrees(wp.yaw)),
+                        wp.direction, wp.rot)
+
+    def decide(self, pose: PoseLike, altitude_m: float | None = None) -> Strategy:
+        """The thesis's ``Strategy`` message for :meth:`plan` (SENDING_ACTION, or
+        DRONE_HOVERING at the current pose when there is nothing safe to do)."""
+        p = as_pose(pose)
+        decision = self.plan(p)
+        with self._lock:
+            self._seq += 1
+            header = Header(self._seq, p.stamp_ns, self.frame_id)
+        return decision.to_strategy(header, p.z if altitude_m is None else altitude_m)
+
+    # --- outputs ------------------------------------------------------------------------------
+    def occupancy_msg(self, header: Header) -> OccupancyGrid:
+        with self._lock:
+            return self.occupancy.to_msg(header)
+
+    def visited_msg(self, header: Header) -> GridCells:
+        with self._lock:
+            return self.visited.to_msg(header)
