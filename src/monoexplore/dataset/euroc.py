@@ -220,38 +220,38 @@ class EurocWriter:
                 c.close()
 
 
-def _load_csv(path: Path, ncols: int) -> np.ndarray:
-    """Numeric CSV with one header row -> (N, ncols) float64 (int64-exact stamps kept apart)."""
+def _csv_rows(path: Path, ncols: int) -> Iterator[tuple[int, list[str]]]:
+    """(line number, fields) of a CSV with one header row; every row must have ``ncols``."""
     if not path.exists():
         raise DatasetError(f"{path}: missing")
-    rows = []
     with path.open() as f:
         reader = csv.reader(f)
         next(reader, None)
         for lineno, row in enumerate(reader, start=2):
             if len(row) != ncols:
                 raise DatasetError(f"{path}:{lineno}: expected {ncols} columns, got {len(row)}")
-            try:
-                rows.append([float(v) for v in row])
-            except ValueError as exc:
-                raise DatasetError(f"{path}:{lineno}: not a number ({exc})") from exc
+            yield lineno, row
+
+
+def _load_csv(path: Path, ncols: int) -> np.ndarray:
+    """Numeric CSV -> (N, ncols) float64 (exact for ns stamps up to ~104 days)."""
+    rows = []
+    for lineno, row in _csv_rows(path, ncols):
+        try:
+            rows.append([float(v) for v in row])
+        except ValueError as exc:
+            raise DatasetError(f"{path}:{lineno}: not a number ({exc})") from exc
     return np.array(rows, dtype=float).reshape(-1, ncols)
 
 
 def _load_stamps(path: Path) -> list[tuple[int, str]]:
-    if not path.exists():
-        raise DatasetError(f"{path}: missing")
+    """``#timestamp [ns],filename`` rows."""
     out = []
-    with path.open() as f:
-        reader = csv.reader(f)
-        next(reader, None)
-        for lineno, row in enumerate(reader, start=2):
-            if len(row) != 2:
-                raise DatasetError(f"{path}:{lineno}: expected 2 columns")
-            try:
-                out.append((int(row[0]), row[1].strip()))
-            except ValueError as exc:
-                raise DatasetError(f"{path}:{lineno}: bad timestamp ({exc})") from exc
+    for lineno, row in _csv_rows(path, 2):
+        try:
+            out.append((int(row[0]), row[1].strip()))
+        except ValueError as exc:
+            raise DatasetError(f"{path}:{lineno}: bad timestamp ({exc})") from exc
     return out
 
 
