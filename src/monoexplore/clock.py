@@ -14,7 +14,7 @@ NS_PER_S = 1_000_000_000
 
 def s_to_ns(seconds: float) -> int:
     """Seconds (float) to integer nanoseconds, rounded to the nearest ns."""
-    return int(round(seconds * NS_PER_S))
+    return round(seconds * NS_PER_S)
 
 
 def ns_to_s(ns: int) -> float:

@@ -32,7 +32,7 @@ class Header:
 
 @dataclass(frozen=True, slots=True)
 class Image:
-    """A camera frame as the drone delivers it: distorted, uint8, ``(h, w)`` or ``(h, w, 3)`` RGB."""
+    """A camera frame as the drone delivers it: distorted uint8, ``(h, w)`` or ``(h, w, 3)`` RGB."""
 
     header: Header
     data: np.ndarray
@@ -108,7 +108,7 @@ class CmdVel:
         return CmdVel(*(float(v) for v in c))
 
     def is_hover(self) -> bool:
-        return self.linear_x == 0 and self.linear_y == 0 and self.linear_z == 0 and self.angular_z == 0
+        return not (self.linear_x or self.linear_y or self.linear_z or self.angular_z)
 
 
 # --- estimates and maps ------------------------------------------------------------------------

@@ -138,7 +138,11 @@ def transform_points(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def camera_pose_world(
-    position: np.ndarray, roll: float, pitch: float, yaw: float, t_body_cam: np.ndarray | None = None
+    position: np.ndarray,
+    roll: float,
+    pitch: float,
+    yaw: float,
+    t_body_cam: np.ndarray | None = None,
 ) -> np.ndarray:
     """``T_world_cam`` (4x4) for a body at ``position`` with the given attitude.
 
