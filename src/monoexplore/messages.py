@@ -63,7 +63,8 @@ class Navdata:
     """AR.Drone navdata: attitude, body-frame velocities (bottom optical flow), altitude, battery.
 
     Angles in radians; ``yaw_rad`` drifts slowly (magnetometer-free gyro integration).
-    ``vx_mps``/``vy_mps`` are in the body frame (x forward, y left) over the ground.
+    ``vx_mps``/``vy_mps`` are the velocity over the ground in the *heading* frame (body x
+    forward, y left, levelled: rotated by yaw only), as the AR.Drone reports them.
     ``altitude_m`` is the ultrasound reading also published as :class:`Altimeter`.
     """
 

@@ -1,0 +1,109 @@
+"""autoInit (tum_ardrone): phases, keyframe requests, retries with alternating direction,
+failure after the last attempt, and a closed-loop run on the synthetic drone."""
+
+from __future__ import annotations
+
+from _closed_loop import Loop
+from _states import make_state
+from _synth_drone import SynthConfig
+from monoexplore.control.autoinit import (
+    TRANSITIONS,
+    AutoInit,
+    HoldPosition,
+    Phase,
+    ResetSlam,
+    SendCommand,
+    SlamStatus,
+    StepStatus,
+    TakeKeyframe,
+    Takeoff,
+)
+from monoexplore.control.config import AutoInitConfig
+from monoexplore.fusion import FusionConfig, FusionEvent
+from monoexplore.fusion.config import ProcessNoise, VelocityFrame
+
+S_NS = 1_000_000_000
+
+
+class Driver:
+    """Feeds AutoInit a height that follows its climb commands (1.5 m/s per unit)."""
+
+    def __init__(self, cfg: AutoInitConfig | None = None) -> None:
+        self.ai = AutoInit(cfg)
+        self.t, self.z, self.actions, self.phases = 0.0, 1.0, [], []
+
+    def step(self, slam: SlamStatus, dt: float = 0.05):
+        out = self.ai.update(int(self.t * S_NS), make_state(pos=(0.0, 0.0, self.z)), slam)
+        self.actions += [a for a in out.actions if not isinstance(a, SendCommand | HoldPosition)]
+        for a in out.actions:
+            if isinstance(a, SendCommand):
+                self.z += 1.5 * a.cmd.linear_z * dt
+            if isinstance(a, HoldPosition):
+                self.z += max(-0.02, min(0.02, a.target.z - self.z))
+        if not self.phases or self.phases[-1] is not self.ai.phase:
+            self.phases.append(self.ai.phase)
+        self.t += dt
+        return out
+
+    def until(self, phase: Phase, slam: SlamStatus, max_s: float = 30.0):
+        while self.ai.phase is not phase and self.t < max_s:
+            self.step(slam)
+        assert self.ai.phase is phase, (self.ai.phase, self.phases)
+
+
+def test_happy_path_takes_two_keyframes_then_moves_vertically() -> None:
+    d = Driver()
+    d.until(Phase.CLIMBING, SlamStatus.INITIALISING)
+    assert d.actions == [Takeoff(), ResetSlam(), TakeKeyframe()]
+    assert d.t >= 4.0 + 1.0  # rise time + first keyframe delay
+    d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
+    assert d.z - 1.0 >= 0.6 and d.actions[-1] == TakeKeyframe()  # climbed from 1.0 m
+    d.until(Phase.SCALE_AWAY, SlamStatus.TRACKING)
+    d.until(Phase.DONE, SlamStatus.TRACKING)
+    assert d.phases == [Phase.RISING, Phase.WAIT_FIRST, Phase.CLIMBING, Phase.SETTLING,
+                        Phase.WAIT_SECOND, Phase.SCALE_AWAY, Phase.SCALE_BACK, Phase.DONE]
+    assert d.step(SlamStatus.TRACKING).status is StepStatus.DONE
+
+
+def test_failed_initialisation_retries_in_the_other_direction() -> None:
+    d = Driver()
+    d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
+    d.until(Phase.WAIT_FIRST, SlamStatus.INITIALISING)  # the second keyframe never tracks
+    assert d.ai.attempts == 1 and not d.ai.going_up and d.actions[-1] == ResetSlam()
+    z_before = d.z
+    d.until(Phase.SETTLING, SlamStatus.INITIALISING)
+    assert d.z < z_before - 0.5  # this time down (0.6 m)
+
+
+def test_gives_up_after_the_last_attempt() -> None:
+    d = Driver(AutoInitConfig(max_attempts=2))
+    out = None
+    for _ in range(2000):
+        out = d.step(SlamStatus.LOST)  # the SLAM never even starts initialising
+        if out.status is not StepStatus.RUNNING:
+            break
+    assert out.status is StepStatus.FAILED and d.ai.phase is Phase.FAILED
+    assert d.ai.update(0, make_state(), SlamStatus.TRACKING).status is StepStatus.FAILED
+
+
+def test_stays_within_the_height_limits() -> None:
+    d = Driver(AutoInitConfig(max_height_m=1.4, min_height_m=0.3))
+    d.until(Phase.SETTLING, SlamStatus.INITIALISING)
+    assert d.z < 1.0  # 1.0 + 0.6 would exceed the ceiling limit: it went down instead
+
+
+def test_every_transition_is_declared() -> None:
+    assert (Phase.START, next(iter(TRANSITIONS))[1]) in TRANSITIONS
+    assert all(nxt in Phase for nxt, _ in TRANSITIONS.values())
+
+
+def test_closed_loop_initialises_and_aligns_the_map() -> None:
+    calm = ProcessNoise(accel_xy_mps2=0.1, accel_z_mps2=0.1, attitude_rate_radps=0.05,
+                        yaw_accel_radps2=0.2)
+    loop = Loop(SynthConfig(seed=2, sigma_slam_pos_m=0.02, process=calm),
+                FusionConfig(velocity_frame=VelocityFrame.BODY))
+    assert loop.run_autoinit(AutoInit()) is StepStatus.DONE
+    names = [e.name for e in loop.events]
+    assert FusionEvent.ALIGNED in names
+    st = loop.est.current_state(loop.now)
+    assert st.tracking_good and abs(st.scale / loop.drone.cfg.slam_scale - 1) < 0.1
