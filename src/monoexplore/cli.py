@@ -93,6 +93,13 @@ def cmd_bench_slam(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_control(args: argparse.Namespace) -> int:
+    from monoexplore.bench.control import bench_control
+
+    _print_json(bench_control(args.room, args.seed, args.tum_defaults, args.json))
+    return 0
+
+
 def cmd_main(args: argparse.Namespace) -> int:
     from monoexplore.sim.record import main_job
 
@@ -153,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
     b = bsub.add_parser("planner", help="exploration planner time per decision")
     b.add_argument("--json", default=None)
     b.set_defaults(func=cmd_bench_planner)
+
+    b = bsub.add_parser("control", help="closed-loop hold/square/dead-reckoning figures")
+    b.add_argument("--room", default="airlab", help=room_help)
+    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--tum-defaults", action="store_true", help="tum_ardrone's motion constants")
+    b.add_argument("--json", default=None)
+    b.set_defaults(func=cmd_bench_control)
 
     b = bsub.add_parser("slam", help="SLAM accuracy and speed on a recorded trajectory")
     b.add_argument("--room", default="airlab", help=room_help)
