@@ -51,3 +51,18 @@ def test_cli_record_refuses_a_bad_room_cleanly(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert "error" in err and "Traceback" not in err
     assert not out.exists()  # refused before anything was written
+
+
+def test_identify_refuses_a_flight_without_commands(dataset: tuple[dict, Path], tmp_path: Path):
+    import shutil
+
+    from monoexplore.bench.identify import identify_dataset
+    from monoexplore.errors import DatasetError
+
+    _, out = dataset
+    copy = tmp_path / "nocmd"
+    shutil.copytree(out, copy)
+    cmd = copy / "mav0" / "cmd0" / "data.csv"
+    cmd.write_text(cmd.read_text().splitlines()[0] + "\n")
+    with pytest.raises(DatasetError, match="no commands"):
+        identify_dataset(copy)
