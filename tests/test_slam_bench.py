@@ -1,0 +1,91 @@
+"""``bench_slam`` end to end on a small EuRoC dataset written from the synthetic scene (no
+simulator): figures, TUM files, and the error for a dataset of the wrong room."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from monoexplore.bench.slam import bench_slam, rotation_alignment
+from monoexplore.dataset import EurocWriter
+from monoexplore.errors import ConfigError, DatasetError
+from monoexplore.eval.trajectory import read_tum
+from monoexplore.geometry.transforms import R_BODY_CAM, make_T, matrix_to_quat
+from monoexplore.messages import Header, Image
+from monoexplore.slam.se3 import invert, so3_exp
+from test_slam_scene import box_room, sideways_then_arc
+
+DT_NS = 33_333_333
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_blas_thread():
+    """Multi-threaded BLAS on a busy 2-core machine makes small matrix products ~1000x slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield
+        return
+    with threadpool_limits(1, "blas"):
+        yield
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synthetic_euroc")
+    scene = box_room()
+    T_body_cam = make_T(R_BODY_CAM, np.zeros(3))
+    traj = sideways_then_arc(100)[:45]
+    with EurocWriter(root, scene.camera, T_body_cam, {"room": "box", "trajectory": "arc"}) as w:
+        for i, T in enumerate(traj):
+            stamp = (i + 1) * DT_NS
+            w.write_image(Image(Header(i, stamp, "camera"), scene.render(T)), stamp)
+        for k in range(0, 47 * 10):  # ground truth at 300 Hz, body frame
+            t = k * DT_NS // 10
+            i = min(max(t / DT_NS - 1, 0), len(traj) - 1)
+            T = traj[round(i)]
+            T_wb = T @ invert(T_body_cam)
+            w.write_groundtruth(t, T_wb[:3, 3], matrix_to_quat(T_wb[:3, :3]), np.zeros(3))
+    return root, traj
+
+
+def test_bench_writes_figures_and_trajectories(dataset, tmp_path) -> None:
+    root, traj = dataset
+    out = tmp_path / "slam.json"
+    res = bench_slam("box", "arc", str(out), dataset_dir=str(root), inline_mapper=True,
+                     realtime=False)
+    saved = json.loads(out.read_text())
+    for key in ("ate_sim3_rmse_m", "tracked_fraction", "lost_events", "relocalisations",
+                "track_ms_p50", "track_ms_p95", "keyframes", "map_points", "path_length_m"):
+        assert key in saved and saved[key] == res[key]
+    assert res["tracked_fraction"] == 1.0 and res["lost_events"] == 0
+    assert res["ate_sim3_rmse_m"] < 0.02  # truth is sampled at the nearest frame: ~1 cm steps
+    assert res["wild_good_frames"] == 0 and res["keyframes"] >= 2
+    first = round(res["init_time_s"] * 30)  # the path is counted from the initialisation
+    path = sum(np.linalg.norm(traj[i + 1][:3, 3] - traj[i][:3, 3])
+               for i in range(first, len(traj) - 1))
+    assert res["path_length_m"] == pytest.approx(path, rel=0.05)
+    stamps, poses = read_tum(res["true_tum"])
+    assert len(stamps) == 45 and np.allclose(poses[10], traj[10], atol=1e-6)
+    est_stamps, _ = read_tum(res["est_tum"][0])
+    assert len(est_stamps) == 45 - first
+
+
+def test_bench_rejects_a_dataset_of_another_room(dataset, tmp_path) -> None:
+    root, _ = dataset
+    with pytest.raises(DatasetError, match="room 'box'"):
+        bench_slam("airlab", "arc", str(tmp_path / "x.json"), dataset_dir=str(root))
+    with pytest.raises(ConfigError, match="keyframe policy"):
+        bench_slam("box", "arc", str(tmp_path / "x.json"), keyframe_policy="often",
+                   dataset_dir=str(root))
+
+
+def test_rotation_alignment_recovers_a_frame_rotation() -> None:
+    rng = np.random.default_rng(0)
+    Q = so3_exp(np.array([0.3, -1.0, 2.0]))
+    ref = np.array([make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3)) for _ in range(20)])
+    est = ref.copy()
+    est[:, :3, :3] = np.einsum("ij,njk->nik", Q.T, ref[:, :3, :3])
+    assert np.allclose(rotation_alignment(est, ref), Q, atol=1e-9)

@@ -1,0 +1,197 @@
+"""Robust pose refinement (eq. 3.23) and bundle adjustment (eq. 3.22) on synthetic scenes with
+known answers: perturb, optimise, assert recovery."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from monoexplore.slam.ba_worker import ProcessBundleAdjuster
+from monoexplore.slam.bundle_adjust import BAProblem, bundle_adjust, jacobian_sparsity
+from monoexplore.slam.pose_refine import projection_jacobian, refine_pose, tukey_weights
+from monoexplore.slam.se3 import camera_centre, rotation_angle, se3_exp, so3_exp
+
+K = np.array([[400.0, 0.0, 320.0], [0.0, 400.0, 180.0], [0.0, 0.0, 1.0]])
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """Multi-threaded BLAS on small matrices only adds contention (BA is 5-8x slower)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield
+        return
+    with threadpool_limits(1, "blas"):
+        yield
+
+
+def pose(yaw: float, centre) -> np.ndarray:
+    """T_cw of a camera at ``centre`` turned by ``yaw`` about its y axis."""
+    R = so3_exp(np.array([0.0, yaw, 0.0]))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, -R @ np.asarray(centre, float)
+    return T
+
+
+def project(T: np.ndarray, X: np.ndarray) -> np.ndarray:
+    Pc = X @ T[:3, :3].T + T[:3, 3]
+    return Pc[:, :2] / Pc[:, 2:] * 400.0 + [320.0, 180.0]
+
+
+def scene(seed: int, n: int = 400) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3, 7, n)])
+
+
+# --- pose refinement ---------------------------------------------------------------------------
+
+
+def test_tukey_weights_vanish_beyond_the_cut() -> None:
+    w = tukey_weights(np.array([0.0, 2.0, 4.685, 10.0]), 4.685)
+    assert w[0] == 1.0 and 0 < w[1] < 1 and w[2] == 0.0 and w[3] == 0.0
+
+
+def test_projection_jacobian_matches_finite_differences() -> None:
+    T = pose(0.2, [0.1, -0.2, 0.3])
+    X = scene(0, 5)
+    Pc = X @ T[:3, :3].T + T[:3, 3]
+    J = projection_jacobian(Pc, 400.0, 400.0)
+    eps = 1e-6
+    for k in range(6):
+        xi = np.zeros(6)
+        xi[k] = eps
+        num = (project(se3_exp(xi) @ T, X) - project(se3_exp(-xi) @ T, X)) / (2 * eps)
+        assert np.allclose(J[:, :, k], num, atol=1e-4)
+
+
+def test_robust_refinement_rejects_injected_outliers() -> None:
+    rng = np.random.default_rng(1)
+    X = scene(1)
+    T_true = pose(0.1, [0.2, 0.1, -0.3])
+    z = project(T_true, X) + rng.normal(0, 0.5, (len(X), 2))
+    bad = rng.random(len(X)) < 0.3
+    z[bad] += rng.uniform(8, 40, (int(bad.sum()), 2)) * rng.choice([-1, 1], (int(bad.sum()), 2))
+    T0 = se3_exp(np.array([0.05, -0.03, 0.04, 0.01, -0.02, 0.015])) @ T_true
+    fit = refine_pose(T0, X, z, np.ones(len(X)), K)
+    assert np.linalg.norm(camera_centre(fit.T_cw) - camera_centre(T_true)) < 0.01
+    assert np.rad2deg(rotation_angle(fit.T_cw[:3, :3] @ T_true[:3, :3].T)) < 0.1
+    assert not np.any(fit.inliers & bad)
+    assert fit.inliers[~bad].mean() > 0.95
+    # the same data without the robust weights is pulled away by the outliers
+    plain = refine_pose(T0, X, z, np.ones(len(X)), K, tukey_c=1e6, max_error_px=1e6)
+    assert np.linalg.norm(camera_centre(plain.T_cw) - camera_centre(T_true)) > 0.02
+
+
+def test_refinement_survives_points_behind_the_camera() -> None:
+    X = scene(2, 50)
+    T = pose(0.0, [0, 0, 0])
+    z = project(T, X)
+    X = np.vstack([X, [[0.0, 0.0, -2.0]]])
+    z = np.vstack([z, [[320.0, 180.0]]])
+    fit = refine_pose(T, X, z, np.ones(len(X)), K)
+    assert not fit.inliers[-1] and fit.inliers[:-1].all()
+    assert np.allclose(fit.T_cw, T, atol=1e-6)
+
+
+# --- bundle adjustment -------------------------------------------------------------------------
+
+
+def ba_scene(seed: int, n_cams: int = 6, noise_px: float = 0.3):
+    rng = np.random.default_rng(seed)
+    X = scene(seed, 300)
+    poses = np.array([pose(0.05 * i, [0.25 * i, 0.03 * np.sin(i), 0.0]) for i in range(n_cams)])
+    cams, pts, px = [], [], []
+    for i, T in enumerate(poses):
+        seen = rng.random(len(X)) < 0.7
+        cams.append(np.full(int(seen.sum()), i))
+        pts.append(np.flatnonzero(seen))
+        px.append(project(T, X[seen]) + rng.normal(0, noise_px, (int(seen.sum()), 2)))
+    return X, poses, np.concatenate(cams), np.concatenate(pts), np.concatenate(px)
+
+
+def perturbed_problem(seed: int) -> tuple[BAProblem, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed + 100)
+    X, poses, cams, pts, px = ba_scene(seed)
+    start = poses.copy()
+    for i in range(2, len(poses)):  # two fixed cameras hold position, orientation and scale
+        xi = np.concatenate([rng.normal(0, 0.03, 3), rng.normal(0, 0.01, 3)])
+        start[i] = se3_exp(xi) @ poses[i]
+    fixed = np.zeros(len(poses), bool)
+    fixed[:2] = True
+    pb = BAProblem(start, fixed, X + rng.normal(0, 0.1, X.shape), cams, pts, px,
+                   np.ones(len(cams)), K)
+    return pb, poses, X
+
+
+def test_bundle_adjustment_recovers_a_perturbed_scene() -> None:
+    pb, poses, X = perturbed_problem(seed=3)
+    res = bundle_adjust(pb)
+    assert res.cost_final < 0.05 * res.cost_initial
+    assert np.median(res.residual) < 0.6  # the 0.3 px noise, in 2-D
+    for T, T_true in zip(res.poses, poses, strict=True):
+        assert np.linalg.norm(camera_centre(T) - camera_centre(T_true)) < 0.01
+    assert np.median(np.linalg.norm(res.points - X, axis=1)) < 0.02
+    assert np.array_equal(res.poses[:2], pb.poses[:2])  # fixed stay fixed
+
+
+def test_bundle_adjustment_downweights_outliers() -> None:
+    pb, _poses, X = perturbed_problem(seed=4)
+    rng = np.random.default_rng(5)
+    px = pb.obs_px.copy()
+    bad = rng.random(len(px)) < 0.05
+    px[bad] += rng.uniform(15, 40, (int(bad.sum()), 2))
+    pb = BAProblem(pb.poses, pb.fixed, pb.points, pb.obs_cam, pb.obs_pt, px, pb.obs_sigma, K)
+    res = bundle_adjust(pb)
+    assert np.median(res.residual[bad]) > 10
+    assert np.median(res.residual[~bad]) < 0.6
+    assert np.median(np.linalg.norm(res.points - X, axis=1)) < 0.03
+
+
+def test_bundle_adjustment_needs_a_fixed_keyframe() -> None:
+    pb, _, _ = perturbed_problem(seed=6)
+    free = BAProblem(pb.poses, np.zeros(len(pb.poses), bool), pb.points, pb.obs_cam, pb.obs_pt,
+                     pb.obs_px, pb.obs_sigma, K)
+    with pytest.raises(ValueError, match="fixed keyframe"):
+        bundle_adjust(free)
+
+
+def test_jacobian_sparsity_marks_exactly_camera_and_point_blocks() -> None:
+    pb, _, _ = perturbed_problem(seed=7)
+    free = np.flatnonzero(~pb.fixed)
+    S = jacobian_sparsity(pb, free).toarray()
+    m = 0
+    for k in range(2):
+        row = S[2 * m + k]
+        cam = pb.obs_cam[m]
+        expected = 3 + (6 if cam in free else 0)
+        assert row.sum() == expected
+        assert row[6 * len(free) + 3 * pb.obs_pt[m]: 6 * len(free) + 3 * pb.obs_pt[m] + 3].all()
+
+
+def test_bundle_adjustment_stops_when_asked() -> None:
+    pb, _, _ = perturbed_problem(seed=8)
+    calls = []
+
+    def abort() -> bool:
+        calls.append(1)
+        return True
+
+    res = bundle_adjust(pb, should_abort=abort)
+    assert res.aborted and len(calls) == 1
+    full = bundle_adjust(pb)
+    assert res.nfev < full.nfev and res.cost_final <= res.cost_initial
+
+
+def test_worker_process_gives_the_in_process_answer() -> None:
+    pb, _, _ = perturbed_problem(seed=9)
+    worker = ProcessBundleAdjuster()
+    try:
+        remote = worker(pb)
+        again = worker(pb)
+    finally:
+        worker.close()
+    local = bundle_adjust(pb)
+    assert np.allclose(remote.points, local.points, atol=1e-9)
+    assert np.allclose(again.poses, local.poses, atol=1e-9)
+    assert worker(pb).nfev == local.nfev  # closed: falls back to in-process
