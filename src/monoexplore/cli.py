@@ -100,11 +100,68 @@ def cmd_bench_control(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from monoexplore.bench.identify import identify_dataset
+
+    _print_json(identify_dataset(args.dataset, args.json))
+    return 0
+
+
 def cmd_main(args: argparse.Namespace) -> int:
     from monoexplore.sim.record import main_job
 
     _print_json(main_job(args.room, args.out, seed=args.seed))
     return 0
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from monoexplore.mission.config import FaultConfig, MissionConfig
+    from monoexplore.mission.runner import explore
+
+    cfg = MissionConfig()
+    if args.blackout_at is not None:
+        cfg = dataclasses.replace(cfg, faults=FaultConfig(args.blackout_at, args.blackout_s))
+    out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
+    report = explore(args.room, args.seed, out, strategy=args.strategy,
+                     max_flight_time_s=args.max_flight_time, progress=not args.quiet,
+                     config=cfg)
+    d = report.to_dict()
+    d.pop("coverage_curve")
+    _print_json(d | {"out": out})
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from monoexplore.mission.replay import replay_run
+
+    result = replay_run(args.recording)
+    _print_json(result)
+    return 0 if result["same_decisions"] else 1
+
+
+def _seeds(text: str) -> list[int]:
+    """``5`` -> seeds 1..5; ``1,3,7`` -> those seeds."""
+    try:
+        if "," in text:
+            return [int(v) for v in text.split(",") if v.strip()]
+        return list(range(1, int(text) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds: expected N or a list like 1,2,3, got "
+                                         f"{text!r}") from None
+
+
+def cmd_bench_explore(args: argparse.Namespace) -> int:
+    from monoexplore.bench.explore import bench_explore
+
+    result = bench_explore(args.rooms.split(","), args.strategies.split(","), args.seeds,
+                           args.json, args.out, jobs=args.jobs,
+                           max_flight_time_s=args.max_flight_time)
+    print(result["table"])
+    for f in result["failures"]:
+        print(f"failed: {f}", file=sys.stderr)
+    return 0 if not result["failures"] else 1
 
 
 # --- parser ------------------------------------------------------------------------------------
@@ -148,6 +205,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="runs/airlab")
     s.set_defaults(func=cmd_main)
 
+    strategies = ["dynamic", "circle", "star", "double_half_star", "nearest_frontier"]
+    s = sub.add_parser("explore", help="fly an autonomous exploration mission (the main job)")
+    s.add_argument("--room", default="airlab", help=room_help)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--out", default=None, help="run folder (default runs/ROOM-STRATEGY-SEED)")
+    s.add_argument("--strategy", default="dynamic", choices=strategies)
+    s.add_argument("--max-flight-time", type=float, default=None, metavar="T",
+                   help="land after T seconds of flight")
+    s.add_argument("--blackout-at", type=float, default=None, metavar="S",
+                   help="fault injection: black camera frames S seconds after take-off")
+    s.add_argument("--blackout-s", type=float, default=2.0, help="blackout length (s)")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.set_defaults(func=cmd_explore)
+
+    s = sub.add_parser("replay", help="replay a run.mcap through the exploration manager")
+    s.add_argument("recording", help="run.mcap written by `monoexplore explore`")
+    s.set_defaults(func=cmd_replay)
+
+    s = sub.add_parser("identify", help="fit the EKF motion model to a recorded flight")
+    s.add_argument("--dataset", required=True, help="a folder written by `monoexplore record`")
+    s.add_argument("--json", default=None)
+    s.set_defaults(func=cmd_identify)
+
     bench = sub.add_parser("bench", help="benchmarks (write JSON)")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="BENCH")
     b = bsub.add_parser("render", help="camera rendering time per frame")
@@ -176,6 +256,16 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--inline-mapper", action="store_true", help="run the mapper inline")
     b.add_argument("--json", required=True)
     b.set_defaults(func=cmd_bench_slam)
+
+    b = bsub.add_parser("explore", help="missions over rooms x strategies x seeds")
+    b.add_argument("--rooms", default="airlab", help="comma-separated rooms (names or paths)")
+    b.add_argument("--strategies", default=",".join(strategies))
+    b.add_argument("--seeds", type=_seeds, default=[1], help="N (= 1..N) or a list 1,2,3")
+    b.add_argument("--json", default=None)
+    b.add_argument("--out", default="runs/bench_explore")
+    b.add_argument("--jobs", type=int, default=2, help="parallel missions (<= cores)")
+    b.add_argument("--max-flight-time", type=float, default=None, metavar="T")
+    b.set_defaults(func=cmd_bench_explore)
     return p
 
 
@@ -186,10 +276,19 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point with the single error boundary."""
+    import contextlib
+    import signal
+
     from monoexplore.errors import MonoexploreError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+
+    def _sigterm(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    with contextlib.suppress(ValueError):  # ValueError: not the main thread
+        signal.signal(signal.SIGTERM, _sigterm)  # SIGTERM behaves like Ctrl-C
     try:
         return run(args)
     except MonoexploreError as exc:

@@ -1,0 +1,302 @@
+"""``communication_node`` (thesis §4.2, §5.3.2): owns the drone's mission state machine
+(Fig. 4.7), runs autoInit, flies the exploration manager's tasks, hands over to the emergency
+behaviour on a SLAM loss, and lands when the mission is over. Stepped at the control rate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from monoexplore.bus import Bus, Latest, Liveness
+from monoexplore.control import AutoInit, SlamStatus, StepStatus, Waypoint
+from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
+from monoexplore.messages import (
+    CmdVel,
+    Direction,
+    DroneState,
+    Event,
+    FlightState,
+    Header,
+    Navdata,
+    PoseStamped,
+    Rotation,
+    Strategy,
+)
+from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase
+from monoexplore.mission.nodes import (
+    DRONE_COMMAND,
+    NOTHING_TO_EXPLORE,
+    SLAM_RESET,
+    TASK_FAILED,
+    ControlNode,
+    FusionNode,
+    event,
+)
+from monoexplore.mission.state_machine import (
+    STRATEGY_STATE,
+    MissionEvent,
+    MissionState,
+    MissionStateMachine,
+)
+from monoexplore.mission.tasks import WaypointSequence, task_waypoints
+
+_E, _S = MissionEvent, MissionState
+_ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
+
+
+class CommunicationNode:
+    def __init__(self, bus: Bus, fusion: FusionNode, control: ControlNode,
+                 config: MissionConfig) -> None:
+        self.bus, self.fusion, self.control, self.cfg = bus, fusion, control, config
+        m = config.mission
+        self.sm = MissionStateMachine()
+        self.autoinit = AutoInit(config.control.autoinit)
+        self.recovery = Recovery(RecoveryConfig(
+            hover_s=m.recovery_hover_s, wait_s=m.recovery_wait_s, timeout_s=m.recovery_timeout_s,
+            spacing_m=m.recovery_spacing_m))
+        self.task: WaypointSequence | None = None
+        self.nav: Latest = bus.subscribe_latest("/drone/navdata")
+        self.path: Latest = bus.subscribe_latest("/planner/path")
+        self.image_live = Liveness(bus, ["/drone/image"])
+        self.nav_live = Liveness(bus, ["/drone/navdata"])
+        self.user_land = False
+        self.tracking_losses = self.recoveries = 0
+        self.takeoff_ns: int | None = None
+        self.touchdown_ns: int | None = None
+        self._good = self._lost = self._nothing = self._seq = 0
+        self._slam_state = "initialising"
+        self._answer: Strategy | None = None
+        self._awaiting = False
+        self._entered_ns = self._next_request_ns = 0
+        self._hold: Waypoint | None = None
+        self._airborne_once = False
+        self.cruise_z: float | None = None  # the height after autoInit: every task flies at it
+        self.odometry_m = 0.0  # navdata ground-speed path length (a sensor, not the EKF)
+        self._odom_at_loss = 0.0
+        self._nav_t: int | None = None
+        bus.subscribe("/drone/navdata", self._on_nav)
+        bus.subscribe("/slam/status", self._on_status)
+        bus.subscribe("/planner/strategy", self._on_strategy)
+        bus.subscribe("/events", self._on_event)
+
+    # --- inputs ---------------------------------------------------------------------------
+    def _on_status(self, s: Event) -> None:
+        q = s.detail["quality"]
+        self._slam_state = s.detail["state"]
+        self._good = self._good + 1 if q == "good" and self._slam_state == "tracking" else 0
+        self._lost = self._lost + 1 if q == "lost" else 0
+
+    def _on_nav(self, n: Navdata) -> None:
+        t = n.header.stamp_ns
+        if self._nav_t is not None and t > self._nav_t and math.isfinite(n.vx_mps + n.vy_mps):
+            self.odometry_m += math.hypot(n.vx_mps, n.vy_mps) * (t - self._nav_t) * 1e-9
+        self._nav_t = t
+
+    def _on_strategy(self, s: Strategy) -> None:
+        if s.drone_state is DroneState.SENDING_ACTION and self._awaiting:
+            self._answer, self._awaiting = s, False
+
+    def _on_event(self, e: Event) -> None:
+        if e.name == NOTHING_TO_EXPLORE and self._awaiting:
+            self._awaiting, self._nothing = False, self._nothing + 1
+            self._next_request_ns = self.bus.clock.now_ns() + int(
+                self.cfg.mission.nothing_wait_s * 1e9)
+
+    def slam_status(self) -> SlamStatus:
+        if self._slam_state == "initialising":
+            return SlamStatus.INITIALISING
+        return SlamStatus.TRACKING if self._good > 0 else SlamStatus.LOST
+
+    # --- outputs --------------------------------------------------------------------------
+    def _strategy(self, state: DroneState, now_ns: int) -> None:
+        st = self.fusion.current(now_ns)
+        p = st.position
+        nav = self.nav.msg
+        alt = float(nav.altitude_m) if nav is not None else float(p[2])
+        self._seq += 1
+        self.bus.publish("/planner/strategy", Strategy(
+            Header(self._seq, now_ns, "map"), state, float(p[0]), float(p[1]), float(p[2]),
+            st.yaw, alt, Direction.FORWARD, round(math.degrees(st.yaw)), Rotation.CLOCKWISE))
+
+    def _fire(self, ev: MissionEvent, now_ns: int, **detail: object) -> bool:
+        old = self.sm.state
+        if not self.sm.fire(ev, now_ns):
+            return False
+        self._entered_ns = now_ns
+        self.bus.publish("/mission/state", event(self.bus, "mission_state", {
+            "from": old.value, "to": self.sm.state.value, "event": ev.value, **detail}))
+        self._enter(self.sm.state, now_ns)
+        return True
+
+    def _enter(self, state: MissionState, now_ns: int) -> None:
+        if state is _S.HOVERING:
+            self.task, self._awaiting, self._answer = None, False, None
+            self._hold_here(now_ns)
+        elif state is _S.PTAM_TRACKING_LOST:
+            if self.task is not None:  # (ours) never send it to the same target again
+                g = self.task.goal
+                self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
+            self.task = None
+            self.control.hover()  # sudden hover, task forgotten (emergency thread)
+            self.tracking_losses += 1
+            self._strategy(DroneState.DRONE_AVOIDING, now_ns)  # warning with the pose
+            self._fire(_E.RECOVERY_STARTED, now_ns)
+        elif state is _S.PTAM_TRACKING_RECOVERING:
+            self._odom_at_loss = self.odometry_m
+            self.recovery.start(now_ns, self.fusion.current(now_ns).position)
+        elif state is _S.LANDING:
+            self.control.hover()
+            self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
+        elif state is _S.LANDED:
+            self.touchdown_ns = now_ns
+            self.control.send(CmdVel())
+
+    def _hold_here(self, now_ns: int) -> None:
+        st = self.fusion.current(now_ns)
+        self._hold = Waypoint(*st.position, st.yaw)
+        self.control.hold(self._hold, now_ns)
+
+    # --- the step -------------------------------------------------------------------------
+    def tick(self, now_ns: int) -> MissionState:
+        if self.sm.state is _S.LANDED:
+            return self.sm.state
+        self._safety(now_ns)
+        handler = {_S.INITIALISING: self._initialising, _S.HOVERING: self._hovering,
+                   _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
+                   _S.LANDING: self._landing}.get(self.sm.state)
+        if handler is not None:
+            handler(now_ns)
+        return self.sm.state
+
+    def _safety(self, now_ns: int) -> None:
+        m, nav = self.cfg.mission, self.nav.msg
+        if self.sm.state is _S.LANDING:
+            return
+        if self.user_land:
+            self._fire(_E.USER_LAND, now_ns)
+        elif nav is not None and nav.battery_pct <= m.battery_reserve_pct:
+            self._fire(_E.BATTERY_LOW, now_ns, battery_pct=nav.battery_pct)
+        elif m.max_flight_time_s is not None and self.flight_time_s(now_ns) >= m.max_flight_time_s:
+            self._fire(_E.TIME_LIMIT, now_ns)
+        elif self.takeoff_ns is not None and self._nav_stale(now_ns):
+            self._fire(_E.SENSORS_STALE, now_ns)
+        elif self.takeoff_ns is not None and self._airborne_once and self._on_ground(nav):
+            self._fire(_E.TOUCHDOWN, now_ns)
+
+    def _on_ground(self, nav: Navdata | None) -> bool:
+        return nav is not None and nav.state in _ON_GROUND
+
+    def _nav_stale(self, now_ns: int) -> bool:
+        status = self.nav_live.check(now_ns).inputs["/drone/navdata"]
+        return status.received > 0 and status.age_s > self.cfg.mission.navdata_land_after_s
+
+    def flight_time_s(self, now_ns: int) -> float:
+        if self.takeoff_ns is None:
+            return 0.0
+        end = self.touchdown_ns if self.touchdown_ns is not None else now_ns
+        return (end - self.takeoff_ns) * 1e-9
+
+    def _tracking_lost(self) -> bool:
+        stale = not self.image_live.check().ok
+        return self._lost >= self.cfg.mission.lost_frames or (stale and self._airborne_once)
+
+    def _initialising(self, now_ns: int) -> None:
+        m = self.cfg.mission
+        out = self.autoinit.update(now_ns, self.fusion.predicted(now_ns), self.slam_status())
+        for a in out.actions:
+            if isinstance(a, Takeoff):
+                self.takeoff_ns = self.takeoff_ns or now_ns
+                self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "takeoff"}))
+            elif isinstance(a, ResetSlam):
+                self.bus.publish("/events", event(self.bus, SLAM_RESET))
+            elif isinstance(a, SendCommand):
+                self.control.send(a.cmd)
+            elif isinstance(a, HoldPosition):
+                self.control.hold(a.target, now_ns)
+        nav = self.nav.msg
+        if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
+            self._airborne_once = True
+        if out.status is StepStatus.DONE:
+            self.cruise_z = float(self.fusion.current(now_ns).position[2])
+            self._fire(_E.INIT_DONE, now_ns)
+        elif out.status is StepStatus.FAILED or self.flight_time_s(now_ns) > m.init_timeout_s:
+            self._fire(_E.INIT_FAILED, now_ns)
+
+    def _remember(self, now_ns: int) -> None:
+        st = self.fusion.current(now_ns)
+        if self._good >= 1 and st.tracking_good:
+            self.recovery.remember(*st.position, st.yaw)
+
+    def _hovering(self, now_ns: int) -> None:
+        if self._tracking_lost():
+            self._fire(_E.TRACKING_LOST, now_ns)
+            return
+        self._remember(now_ns)
+        if self._answer is not None:
+            st = self.fusion.current(now_ns)
+            m = self.cfg.mission
+            path = self.path.msg
+            xy = (np.array([p.position[:2] for p in path.poses])
+                  if path is not None and path.header.seq == self._answer.header.seq
+                  and path.header.stamp_ns == self._answer.header.stamp_ns else None)
+            wps = task_waypoints(st, self._answer, m.step_m, math.radians(m.yaw_step_deg), xy,
+                                 self.cruise_z)
+            self.task = WaypointSequence(wps, self.cfg.control.target, m.pass_dist_m,
+                                         math.radians(m.pass_yaw_deg))
+            self._answer, self._nothing = None, 0
+            goal = self.task.goal
+            self.bus.publish("/planner/target", PoseStamped(
+                Header(self._seq, now_ns, "map"), (goal.x, goal.y, goal.z),
+                (0.0, 0.0, math.sin(goal.yaw / 2), math.cos(goal.yaw / 2))))
+            self._fire(_E.TASK_RECEIVED, now_ns)
+            self._strategy(STRATEGY_STATE[_S.MOVING], now_ns)
+            return
+        if self._nothing >= self.cfg.mission.nothing_retries:
+            self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
+        elif not self._awaiting and now_ns >= self._next_request_ns and self._good > 0:
+            self._awaiting = True
+            self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
+
+    def _moving(self, now_ns: int) -> None:
+        if self._tracking_lost():
+            self._fire(_E.TRACKING_LOST, now_ns)
+            return
+        self._remember(now_ns)
+        assert self.task is not None
+        wp = self.task.update(self.fusion.current(now_ns), now_ns)
+        if wp is None:
+            self._fire(_E.TARGET_REACHED, now_ns)
+        elif (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.task_timeout_s:
+            g = self.task.goal  # (ours) unreachable in time: do not ask for it again
+            self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
+            self._fire(_E.TASK_ABANDONED, now_ns)
+        else:
+            self.control.hold(wp, now_ns)
+
+    def _recovering(self, now_ns: int) -> None:
+        st = self.fusion.current(now_ns)
+        regained = self._good >= self.cfg.mission.regained_frames
+        wp = self.recovery.step(now_ns, st.position, st.yaw, regained)
+        blind_m = self.odometry_m - self._odom_at_loss
+        if blind_m > self.cfg.mission.max_blind_travel_m and not regained:
+            self._fire(_E.RECOVERY_FAILED, now_ns, blind_travel_m=round(blind_m, 3))
+        elif self.recovery.phase is RecoveryPhase.DONE:
+            self.recoveries += 1
+            self._fire(_E.TRACKING_REGAINED, now_ns)
+        elif self.recovery.phase is RecoveryPhase.FAILED:
+            self._fire(_E.RECOVERY_FAILED, now_ns)
+        elif wp is None:
+            self.control.hover()
+        else:
+            self.control.hold(wp, now_ns)
+
+    def _landing(self, now_ns: int) -> None:
+        timeout = (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.landing_timeout_s
+        if self._on_ground(self.nav.msg) or timeout or not self._airborne_once:
+            self._fire(_E.TOUCHDOWN, now_ns, timeout=bool(timeout))
+
+
+def position_of(p: PoseStamped) -> np.ndarray:
+    return np.asarray(p.position, dtype=float)

@@ -1,0 +1,115 @@
+"""One frozen config tree for a mission: the cores' configs plus the mission's own parameters.
+
+Load from a mapping with :func:`monoexplore.config.from_mapping` (unknown keys and bad values
+raise ``ConfigError`` naming the dotted field). The fusion defaults are the motion model
+identified from the simulator (``docs/fusion.md``), not tum_ardrone's constants: against
+hardware, identify again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from monoexplore.bus import EncodeOptions, RecorderConfig
+from monoexplore.control.config import ControlConfig, TargetConfig
+from monoexplore.errors import ConfigError
+from monoexplore.explore.config import ExploreConfig
+from monoexplore.fusion.config import DelayConfig, FusionConfig, MotionModelParams
+from monoexplore.slam.config import SlamConfig
+
+#: identified from two 120 s excitation flights of the simulator (navdata + commands only, see
+#: ``monoexplore.fusion.identify``); the identified control delay was 0 ms.
+SIM_MOTION = MotionModelParams(c1=0.63, c2=15.5, c3=10.0, c4=0.2097, c5=10.5, c6=1.74, c7=2.03,
+                               c8=0.694, descent_factor=1.0, tilt_command_limit=1.0)
+
+
+def simulator_fusion_config() -> FusionConfig:
+    """The EKF settings that match the simulated AR.Drone (camera 0.12 m ahead of the body)."""
+    return FusionConfig(motion=SIM_MOTION, delay=DelayConfig(control_delay_ms=0.0),
+                        t_body_cam_m=(0.12, 0.0, 0.0))
+
+
+def _final_target() -> TargetConfig:
+    return TargetConfig(reach_dist_m=0.2, stay_within_m=0.4, stay_time_s=1.0)
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"mission.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class MissionParams:
+    """The mission's own parameters (ours unless noted)."""
+
+    control_period_ms: int = 20  # 50 Hz control and state-machine rate
+    ekf_pose_period_ms: int = 33  # /ekf/pose at ~30 Hz (tum_ardrone publishes 30 Hz)
+    view_period_ms: int = 200  # free-space ray casting from the pose at 5 Hz
+    cloud_period_ms: int = 1000  # map points to the planner at most once a second
+    battery_reserve_pct: float = 20.0  # land at this battery level (outcome "battery")
+    max_flight_time_s: float | None = None  # land after this (outcome "time_limit")
+    min_range_m: float = 0.45  # altimeter below this in flight: climb (never skim a desk top)
+    step_m: float = 0.5  # a move is flown through intermediate waypoints this far apart
+    yaw_step_deg: float = 20.0  # and turns in steps of at most this (keeps PTAM tracking)
+    pass_dist_m: float = 0.25  # an intermediate waypoint is passed within this ...
+    pass_yaw_deg: float = 8.0  # ... and this yaw error
+    task_timeout_s: float = 25.0  # a task not reached by then is dropped (hover, replan)
+    lost_frames: int = 5  # consecutive LOST frames (or no image for image_stale_s) = loss
+    image_stale_s: float = 0.5  # /drone/image's liveness limit (bus registry)
+    regained_frames: int = 10  # consecutive GOOD frames that end a recovery
+    recovery_timeout_s: float = 25.0  # recovery not done by then -> land (outcome "lost")
+    recovery_hover_s: float = 1.0  # hover at once before flying back (emergency thread)
+    recovery_spacing_m: float = 0.3  # good-tracking positions remembered this far apart
+    max_blind_travel_m: float = 2.5  # navdata odometry during a recovery beyond this -> land
+    recovery_wait_s: float = 3.0  # hover at each recovery point waiting to relocalise
+    nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
+    nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
+    navdata_land_after_s: float = 2.0  # navdata stale this long -> land
+    landing_timeout_s: float = 15.0  # give up waiting for touchdown after this
+    coverage_sample_s: float = 5.0  # grid snapshots for the coverage curve (<= 10 s)
+    init_timeout_s: float = 120.0  # autoInit not done by then -> land (outcome "lost")
+
+    def __post_init__(self) -> None:
+        for name in ("min_range_m", "control_period_ms", "ekf_pose_period_ms", "view_period_ms",
+                     "cloud_period_ms", "step_m", "yaw_step_deg", "pass_dist_m",
+                     "pass_yaw_deg", "task_timeout_s", "image_stale_s", "recovery_timeout_s",
+                     "recovery_spacing_m", "max_blind_travel_m", "recovery_wait_s",
+                     "nothing_wait_s",
+                     "navdata_land_after_s", "landing_timeout_s", "init_timeout_s"):
+            _check_positive(name, getattr(self, name))
+        if not 0.0 <= self.battery_reserve_pct < 100.0:
+            raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
+        if self.max_flight_time_s is not None:
+            _check_positive("max_flight_time_s", self.max_flight_time_s)
+        if not 0 < self.coverage_sample_s <= 10.0:
+            raise ConfigError("mission.coverage_sample_s must be in (0, 10] (DESIGN §4)")
+        for name in ("lost_frames", "regained_frames", "nothing_retries"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"mission.{name} must be >= 1")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Fault injection in the drone node (tests and kill tests; None = off)."""
+
+    blackout_start_s: float | None = None  # camera frames black from this flight time ...
+    blackout_duration_s: float = 2.0  # ... for this long
+
+    def __post_init__(self) -> None:
+        _check_positive("faults.blackout_duration_s", self.blackout_duration_s)
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything a mission needs, one tree."""
+
+    mission: MissionParams = field(default_factory=MissionParams)
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    inline_mapper: bool = False  # True: deterministic (tests, replay fixtures), slower
+    fusion: FusionConfig = field(default_factory=simulator_fusion_config)
+    control: ControlConfig = field(default_factory=lambda: ControlConfig(target=_final_target()))
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(
+        encode=EncodeOptions(jpeg_quality=75)))  # (ours) 75: a third of q90's bytes

@@ -1,0 +1,145 @@
+"""THE ONLY PLACE A MISSION READS GROUND TRUTH: the simulator's ``TruthProbe`` is sampled while
+flying (kept here, never published, never fed back) and, after landing, the run is scored
+against the room file (DESIGN §4-§5) and drawn (thesis Fig. 5.16)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from monoexplore.eval import GridEvaluator, Outcome, RunReport, ate_rmse_m, scale_error
+from monoexplore.eval.metrics import world_to_map_xyz
+from monoexplore.eval.trajectory import umeyama
+from monoexplore.messages import Header, OccupancyGrid
+from monoexplore.viz.map_figure import save_coverage_plot, save_map_figure
+from monoexplore.world.room import Room
+
+
+@dataclass
+class TruthLog:
+    """Ground-truth samples of one run (evaluation only)."""
+
+    probe: object  # sim.truth.TruthProbe
+    takeoff_xy: tuple[float, float] = (0.0, 0.0)
+    takeoff_yaw: float = 0.0
+    t_ns: list[int] = field(default_factory=list)
+    xyz: list[np.ndarray] = field(default_factory=list)
+    cam: list[np.ndarray] = field(default_factory=list)
+    est: list[np.ndarray | None] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        p = self.probe.position
+        self.takeoff_xy, self.takeoff_yaw = (float(p[0]), float(p[1])), float(self.probe.yaw)
+
+    def sample(self, now_ns: int, est_xyz_map: np.ndarray | None) -> None:
+        self.t_ns.append(int(now_ns))
+        self.xyz.append(self.probe.position)
+        self.cam.append(self.probe.T_world_cam[:3, 3])
+        self.est.append(None if est_xyz_map is None else np.asarray(est_xyz_map, dtype=float))
+
+    def true_xy_map(self) -> np.ndarray:
+        if not self.xyz:
+            return np.zeros((0, 2))
+        return world_to_map_xyz(np.array(self.xyz), self.takeoff_xy, self.takeoff_yaw)[:, :2]
+
+    def ate(self) -> float | None:
+        pairs = [(e, p) for e, p in zip(self.est, self.xyz, strict=True) if e is not None]
+        if not pairs:
+            return None
+        est, true = (np.array(v) for v in zip(*pairs, strict=True))
+        return ate_rmse_m(est, true, self.takeoff_xy, self.takeoff_yaw)
+
+    def true_scale(self, slam_cams: list[tuple[int, np.ndarray, int]]) -> float | None:
+        """Metres per SLAM unit of the final map: Sim(3) of GOOD SLAM camera positions onto the
+        true camera positions at the same time (at least 10 frames)."""
+        if not slam_cams or not self.t_ns:
+            return None
+        final = slam_cams[-1][2]
+        cams = [(t, c) for t, c, mid in slam_cams if mid == final]
+        if len(cams) < 10:
+            return None
+        idx = np.clip(np.searchsorted(self.t_ns, [t for t, _ in cams]), 0, len(self.t_ns) - 1)
+        src, dst = np.array([c for _, c in cams]), np.array(self.cam)[idx]
+        if np.ptp(src, axis=0).max() < 1e-6:
+            return None
+        return float(umeyama(src, dst).scale)
+
+
+def visited_grid(occ: OccupancyGrid, visited_mask: np.ndarray) -> OccupancyGrid:
+    data = np.where(visited_mask, 100, 0).astype(np.int8).reshape(-1)
+    return OccupancyGrid(occ.header, occ.resolution_m, occ.width, occ.height, occ.origin_xy, data)
+
+
+@dataclass
+class RunRecord:
+    """What the autonomy stack produced (no truth) plus the wall time: the inputs to scoring."""
+
+    room_name: str
+    seed: int
+    strategy: str
+    outcome: Outcome
+    flight_time_s: float
+    wall_time_s: float
+    grids: list[tuple[float, OccupancyGrid]]
+    final_grid: OccupancyGrid
+    visited_mask: np.ndarray
+    targets_xy: np.ndarray
+    est_scale: float | None
+    slam_cams: list[tuple[int, np.ndarray, int]]
+    tracking_losses: int
+    recoveries: int
+    slam_track_ms: list[float]
+    planner_ms: list[float]
+    keyframes: int
+    map_points: int
+    ablation: str | None = None
+
+
+def _curve(ev: GridEvaluator, rec: RunRecord) -> list[tuple[float, float]]:
+    pts = [(min(t, rec.flight_time_s), ev(g).coverage) for t, g in rec.grids]
+    pts.append((rec.flight_time_s, ev(rec.final_grid).coverage))
+    return [(0.0, 0.0), *pts] if not pts or pts[0][0] > 0 else pts
+
+
+def _median(v: list[float]) -> float | None:
+    return float(np.median(v)) if v else None
+
+
+def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> RunReport:
+    """Score the run against the truth; write map.png and coverage.png; return the report."""
+    probe = truth.probe
+    ev = GridEvaluator(room, truth.takeoff_xy, truth.takeoff_yaw)
+    m = ev(rec.final_grid)
+    outcome = Outcome.CRASHED if probe.crashed else rec.outcome
+    s_true = truth.true_scale(rec.slam_cams)
+    est_path = [e[:2] for e in truth.est if e is not None]
+    path_len = float(probe.path_length_m)
+    report = RunReport(
+        room=rec.room_name, seed=rec.seed, strategy=rec.strategy, outcome=outcome,
+        flight_time_s=rec.flight_time_s, wall_time_s=rec.wall_time_s,
+        realtime_factor=rec.flight_time_s / rec.wall_time_s if rec.wall_time_s > 0 else None,
+        coverage=m.coverage, coverage_curve=tuple(_curve(ev, rec)),
+        free_precision=m.free_precision, occupied_precision=m.occupied_precision,
+        occupied_recall=m.occupied_recall, collisions=int(probe.collisions),
+        min_clearance_m=float(probe.min_clearance_m or 0.0), path_length_m=path_len,
+        tracking_losses=rec.tracking_losses, recoveries=rec.recoveries, ate_rmse_m=truth.ate(),
+        scale_error=scale_error(rec.est_scale, s_true) if s_true else None,
+        slam_track_ms_p50=_median(rec.slam_track_ms), planner_ms_p50=_median(rec.planner_ms),
+        keyframes=rec.keyframes, map_points=rec.map_points, ablation=rec.ablation)
+    title = f"{rec.room_name} · {rec.strategy} · seed {rec.seed} · {outcome.value}"
+    save_map_figure(room, rec.final_grid, truth.true_xy_map(), truth.takeoff_xy,
+                    truth.takeoff_yaw, out_dir / "map.png", title,
+                    visited=visited_grid(rec.final_grid, rec.visited_mask),
+                    targets=rec.targets_xy if len(rec.targets_xy) else None,
+                    estimated_path_xy_map=np.array(est_path) if est_path else None,
+                    metrics=m, ablation=rec.ablation)
+    save_coverage_plot({f"{rec.room_name}/{rec.strategy}/{rec.seed}": report.coverage_curve},
+                       out_dir / "coverage.png", ablation=rec.ablation)
+    return report
+
+
+def empty_grid(header: Header, like: OccupancyGrid) -> OccupancyGrid:
+    return OccupancyGrid(header, like.resolution_m, like.width, like.height, like.origin_xy,
+                         np.full(like.width * like.height, -1, dtype=np.int8))

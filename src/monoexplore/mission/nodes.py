@@ -1,0 +1,326 @@
+"""Thin harnesses around the cores, publishing and subscribing on the bus (thesis §4.2).
+
+Each node passes its core only sensor messages (or messages derived from them); nothing here
+reads ground truth. All callbacks run inline inside ``Bus.publish`` (deterministic under the
+simulation clock); the SLAM mapper is the one real thread (PTAM's), unless ``inline_mapper``.
+
+| node | in | out |
+|---|---|---|
+| DroneNode | /cmd_vel, /events(drone_command) | /drone/image, /drone/navdata, /drone/altimeter |
+| SlamNode | /drone/image, /events(slam_reset) | /slam/pose, /slam/status, /slam/map |
+| FusionNode | /drone/navdata, /drone/altimeter, /cmd_vel, /slam/pose, /slam/status, /slam/map | /ekf/pose, /slam/points, /events |
+| ControlNode | (commands from the communication node) | /cmd_vel |
+| ExplorationNode | /slam/points, /ekf/pose, /slam/status, /drone/altimeter, /planner/strategy, /events | /planner/strategy, /map/occupancy, /map/visited, /events |
+"""  # noqa: E501
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from monoexplore.bus import Bus, Latest, Liveness
+from monoexplore.control import PidController, Waypoint
+from monoexplore.drone.interface import Drone
+from monoexplore.explore import DronePose, Planner
+from monoexplore.explore.decision import DecisionKind
+from monoexplore.fusion import SlamObservation, StateEstimator
+from monoexplore.fusion.types import FilterState
+from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix
+from monoexplore.messages import (
+    Altimeter,
+    CmdVel,
+    DroneState,
+    Event,
+    FlightState,
+    Header,
+    Image,
+    Navdata,
+    Path,
+    PointCloud,
+    PoseStamped,
+    Strategy,
+)
+from monoexplore.mission.config import FaultConfig
+from monoexplore.slam import Slam, SlamState, TrackResult
+
+_TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/altimeter"}
+DRONE_COMMAND, SLAM_RESET, NOTHING_TO_EXPLORE = "drone_command", "slam_reset", "nothing_to_explore"
+TASK_FAILED = "task_failed"  # tracking lost on the way: the target is not explorable either
+
+
+def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
+    return Event(Header(0, bus.clock.now_ns(), frame), name, dict(detail or {}))
+
+
+class DroneNode:
+    """The drone (simulator or hardware) on the bus, with optional camera blackout injection."""
+
+    def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None) -> None:
+        self.bus, self.drone, self.faults = bus, drone, faults or FaultConfig()
+        self.takeoff_ns: int | None = None
+        bus.subscribe("/cmd_vel", drone.send)
+        bus.subscribe("/events", self._on_event)
+
+    def _on_event(self, e: Event) -> None:
+        if e.name != DRONE_COMMAND:
+            return
+        action = e.detail.get("action")
+        if action == "takeoff":
+            self.takeoff_ns = self.bus.clock.now_ns()
+            self.drone.takeoff()
+        elif action == "land":
+            self.drone.land()
+
+    def blacked_out(self, stamp_ns: int) -> bool:
+        f = self.faults
+        if f.blackout_start_s is None or self.takeoff_ns is None:
+            return False
+        t = (stamp_ns - self.takeoff_ns) * 1e-9 - f.blackout_start_s
+        return 0.0 <= t < f.blackout_duration_s
+
+    def step(self, duration_ns: int) -> None:
+        for m in self.drone.spin(duration_ns):
+            if isinstance(m, Image) and self.blacked_out(m.header.stamp_ns):
+                m = Image(m.header, np.zeros_like(m.data))
+            self.bus.publish(_TOPIC[type(m)], m)
+
+
+def pose_from_T(T: np.ndarray, header: Header) -> PoseStamped:
+    return PoseStamped(header, tuple(float(v) for v in T[:3, 3]), matrix_to_quat(T[:3, :3]))
+
+
+def T_from_pose(p: PoseStamped) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = quat_to_matrix(p.orientation)
+    T[:3, 3] = p.position
+    return T
+
+
+class SlamNode:
+    """PTAM on /drone/image: the pose (SLAM frame) and a status per frame, the map on change."""
+
+    def __init__(self, bus: Bus, slam: Slam, cloud_period_ns: int) -> None:
+        self.bus, self.slam, self.period = bus, slam, cloud_period_ns
+        self.track_ms: list[float] = []
+        self.last: TrackResult | None = None
+        self._map_version, self._map_sent_ns, self._seq = -1, -(10**18), 0
+        bus.subscribe("/drone/image", self._on_image)
+        bus.subscribe("/events", self._on_event)
+
+    def _on_event(self, e: Event) -> None:
+        if e.name == SLAM_RESET:
+            self.slam.reset()
+            self._map_version = -1
+
+    def _on_image(self, img: Image) -> None:
+        t0 = time.perf_counter()
+        r = self.slam.process(img)
+        self.track_ms.append((time.perf_counter() - t0) * 1e3)
+        self.last, self._seq = r, self._seq + 1
+        h = Header(self._seq, r.stamp_ns, "slam")
+        if r.T_world_cam is not None:
+            self.bus.publish("/slam/pose", pose_from_T(r.T_world_cam, h))
+        self.bus.publish("/slam/status", Event(h, "slam_track", {
+            "quality": r.quality.value, "state": r.state.value, "map_id": r.map_id,
+            "tracked": r.tracked, "has_pose": r.T_world_cam is not None,
+            "events": [e.value for e in r.events]}))
+        now = self.bus.clock.now_ns()
+        if r.map_version != self._map_version and now - self._map_sent_ns >= self.period:
+            snap = self.slam.map_snapshot()
+            self._map_version, self._map_sent_ns = r.map_version, now
+            self.bus.publish("/slam/map", PointCloud(h, snap.points.astype(float),
+                                                     snap.n_obs.astype(np.int32)))
+
+
+class FusionNode:
+    """The EKF: sensors and SLAM in, /ekf/pose and the map-frame cloud out, events published."""
+
+    def __init__(self, bus: Bus, estimator: StateEstimator, pose_period_ns: int) -> None:
+        self.bus, self.est, self.period = bus, estimator, pose_period_ns
+        self._slam_pose: Latest = bus.subscribe_latest("/slam/pose")
+        self._raw: PointCloud | None = None
+        self._pose_ns, self._seq = -(10**18), 0
+        self._path: list[PoseStamped] = []
+        self._path_ns = -(10**18)
+        self._inputs = 0  # counts filter inputs: a memoised state is valid until the next one
+        self._memo: tuple | None = None
+        bus.subscribe("/drone/navdata", lambda m: self._emit(self.est.on_navdata(m)))
+        bus.subscribe("/drone/altimeter", lambda m: self._emit(self.est.on_altimeter(m)))
+        bus.subscribe("/cmd_vel", self._on_cmd)
+        bus.subscribe("/slam/status", self._on_status)
+        bus.subscribe("/slam/map", self._on_map)
+
+    def _on_cmd(self, cmd: CmdVel) -> None:
+        self.est.on_cmd(cmd, self.bus.clock.now_ns())
+        self._inputs += 1
+
+    def _on_status(self, s: Event) -> None:
+        pose = self._slam_pose.msg
+        has = s.detail["has_pose"] and pose is not None and pose.header.stamp_ns == (
+            s.header.stamp_ns)
+        obs = SlamObservation.from_track(s.header.stamp_ns, T_from_pose(pose) if has else None,
+                                         s.detail["quality"], s.detail["map_id"])
+        self._emit(self.est.on_slam(obs))
+
+    def _emit(self, events: list[Event]) -> None:
+        self._inputs += 1
+        for e in events:
+            self.bus.publish("/events", e)
+            if e.name == "rescale" or e.name == "slam_aligned":
+                self._publish_cloud()
+
+    def _on_map(self, cloud: PointCloud) -> None:
+        self._raw = cloud
+        self._publish_cloud()
+
+    def _publish_cloud(self) -> None:
+        sim = self.est.slam_to_map
+        if self._raw is None or sim is None:
+            return
+        pts = sim.apply(self._raw.points) if len(self._raw.points) else np.zeros((0, 3))
+        h = Header(self._raw.header.seq, self._raw.header.stamp_ns, "map")
+        self.bus.publish("/slam/points", PointCloud(h, pts, self._raw.observations))
+
+    def predicted(self, now_ns: int) -> FilterState:
+        """The state when a command sent now acts (tum_ardrone's predicted pose, also what
+        /ekf/pose carries). Memoised per stamp until the next filter input: every node of one
+        tick shares one prediction (each costs ~1.3 ms)."""
+        key = (now_ns, self._inputs)
+        if self._memo is None or self._memo[0] != key:
+            self._memo = (key, self.est.predicted_state(now_ns))
+        return self._memo[1]
+
+    current = predicted  # with the simulator's identified 0 ms control delay they coincide
+
+    def tick(self, now_ns: int) -> None:
+        if now_ns - self._pose_ns < self.period:
+            return
+        st = self.current(now_ns)
+        if st.mode.value == "uninitialised":
+            return
+        self._pose_ns, self._seq = now_ns, self._seq + 1
+        pose = st.to_pose_stamped(self._seq)
+        self.bus.publish("/ekf/pose", pose)
+        if now_ns - self._path_ns >= 1_000_000_000:  # /ekf/path: one pose a second, at 1 Hz
+            self._path_ns = now_ns
+            self._path.append(pose)
+            self.bus.publish("/ekf/path", Path(Header(self._seq, now_ns, "map"),
+                                               tuple(self._path)))
+
+
+class ControlNode:
+    """The PID on the predicted state; hover when there is no target, or navdata is stale."""
+
+    def __init__(self, bus: Bus, fusion: FusionNode, pid: PidController,
+                 min_range_m: float = 0.45) -> None:
+        self.bus, self.fusion, self.pid, self.min_range_m = bus, fusion, pid, min_range_m
+        self.live = Liveness(bus, ["/drone/navdata"])
+        self.altimeter: Latest = bus.subscribe_latest("/drone/altimeter")
+        self.nav: Latest = bus.subscribe_latest("/drone/navdata")
+        self._raw: CmdVel | None = None
+        self.stale_hovers = self.low_climbs = 0
+
+    def _too_low(self) -> bool:
+        """The ultrasound (a sensor, not the estimate) says the hull is about to skim whatever
+        is below (a desk top), while flying."""
+        a, n = self.altimeter.msg, self.nav.msg
+        flying = n is not None and n.state in (FlightState.FLYING, FlightState.HOVERING)
+        return flying and a is not None and np.isfinite(a.range_m) and a.range_m < (
+            self.min_range_m)
+
+    def hold(self, wp: Waypoint, now_ns: int) -> None:
+        self._raw = None
+        if self.pid.target != wp:
+            self.pid.set_target(wp, now_ns)
+
+    def hover(self) -> None:
+        self._raw = None
+        self.pid.clear_target()
+
+    def send(self, cmd: CmdVel) -> None:
+        self._raw = cmd
+
+    def tick(self, now_ns: int) -> CmdVel:
+        if not self.live.check(now_ns).ok:
+            self.stale_hovers += 1
+            cmd = CmdVel()  # stale input: AR.Drone hover
+        elif self._raw is not None:
+            cmd = self._raw
+        else:
+            cmd = self.pid.update(self.fusion.predicted(now_ns), now_ns)
+        if self._too_low() and cmd.linear_z < 0.3:
+            self.low_climbs += 1
+            cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
+        self.bus.publish("/cmd_vel", cmd)
+        return cmd
+
+
+class ExplorationNode:
+    """The exploration manager (thesis §5.2-5.3) on the bus: answers DRONE_HOVERING with a
+    SENDING_ACTION (or a ``nothing_to_explore`` event), marks DRONE_AVOIDING poses."""
+
+    def __init__(self, bus: Bus, planner: Planner, view_period_ns: int) -> None:
+        self.bus, self.planner, self.period = bus, planner, view_period_ns
+        self.pose: Latest = bus.subscribe_latest("/ekf/pose")
+        self.status: Latest = bus.subscribe_latest("/slam/status")
+        self.alt: Latest = bus.subscribe_latest("/drone/altimeter")
+        self.active, self._view_ns, self._seq = False, -(10**18), 0
+        self.decisions: list[tuple[int, dict]] = []
+        bus.subscribe("/slam/points", lambda c: self.planner.update(cloud=c.points))
+        bus.subscribe("/ekf/pose", self._on_pose)
+        bus.subscribe("/planner/strategy", self._on_strategy)
+        bus.subscribe("/events", self._on_event)
+
+    def _tracking(self) -> bool:
+        s = self.status.msg
+        return s is not None and s.detail["quality"] == "good" and s.detail["state"] == (
+            SlamState.TRACKING.value)
+
+    def _on_pose(self, p: PoseStamped) -> None:
+        t = p.header.stamp_ns
+        if self.active and self._tracking() and t - self._view_ns >= self.period:
+            self._view_ns = t
+            self.planner.update(pose=p)
+
+    def _on_event(self, e: Event) -> None:
+        if e.name == "rescale":
+            self.planner.rescale(tuple(e.detail["fixed_point"]), float(e.detail["ratio"]))
+        elif e.name == TASK_FAILED:
+            self.planner.tracking_lost(float(e.detail["x"]), float(e.detail["y"]))
+
+    def _on_strategy(self, s: Strategy) -> None:
+        if s.drone_state is DroneState.DRONE_AVOIDING:
+            self.planner.tracking_lost(s.x, s.y)
+        if s.drone_state is not DroneState.DRONE_HOVERING:
+            return
+        self.active = True
+        if self.pose.msg is None:  # no fused pose: nothing safe to decide
+            self.bus.publish("/events", event(self.bus, NOTHING_TO_EXPLORE,
+                                              {"request_seq": s.header.seq, "no_pose": True}))
+            return
+        pose = DronePose.from_pose_stamped(self.pose.msg)
+        a = self.alt.msg
+        alt = float(a.range_m) if a is not None and np.isfinite(a.range_m) else None
+        answer = self.planner.decide(pose, altitude_m=alt)
+        d = self.planner.last_decision
+        self.decisions.append((s.header.seq, decision_record(answer, d.kind.value)))
+        h = Header(s.header.seq, self.bus.clock.now_ns(), "map")
+        self.bus.publish("/map/occupancy", self.planner.occupancy_msg(h))
+        self.bus.publish("/map/visited", self.planner.visited_msg(h))
+        if d.kind is DecisionKind.NONE:
+            self.bus.publish("/events", event(self.bus, NOTHING_TO_EXPLORE,
+                                              {"request_seq": s.header.seq}))
+        else:
+            if len(d.path_xy) > 1:  # a planned path (nearest_frontier): fly it, not a line
+                poses = tuple(PoseStamped(Header(i, h.stamp_ns, "map"), (float(x), float(y),
+                              pose.z), (0.0, 0.0, 0.0, 1.0)) for i, (x, y) in enumerate(d.path_xy))
+                self.bus.publish("/planner/path", Path(answer.header, poses))
+            self.bus.publish("/planner/strategy", answer)
+
+
+def decision_record(s: Strategy, kind: str) -> dict:
+    """What replay compares: the decision kind and the target (float32-rounded like the MCAP)."""
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    return {"kind": kind, "x": f32(s.x), "y": f32(s.y), "degree": int(s.degree),
+            "direction": str(s.direction.value), "rot": str(s.rot.value)}

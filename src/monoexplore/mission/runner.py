@@ -1,0 +1,270 @@
+"""``explore(room, seed, out_dir, ...)``: the product's main job (issue 6). Wires the drone,
+SLAM, fusion, control, communication and exploration nodes on one bus, steps the simulation
+deterministically under its clock, records every logged topic to ``run.mcap``, lands (at the
+end, on Ctrl-C / SIGTERM, on a lost drone), then -- and only then -- scores the run against the
+truth (``mission/evaluation.py``) and writes ``report.json``, ``map.png``, ``coverage.png``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from monoexplore.bus import Bus, McapRecorder
+from monoexplore.control import PidController
+from monoexplore.drone.interface import Drone
+from monoexplore.eval import Outcome, RunReport, write_report
+from monoexplore.explore import Planner
+from monoexplore.explore.config import StrategyKind
+from monoexplore.fusion import StateEstimator
+from monoexplore.messages import (
+    CmdVel,
+    DroneState,
+    Event,
+    Header,
+    OccupancyGrid,
+    PoseStamped,
+    Strategy,
+)
+from monoexplore.mission.communication import CommunicationNode
+from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
+from monoexplore.mission.nodes import (
+    ControlNode,
+    DroneNode,
+    ExplorationNode,
+    FusionNode,
+    SlamNode,
+)
+from monoexplore.mission.state_machine import LandingReason, MissionState
+from monoexplore.mission.topics import mission_registry
+from monoexplore.slam import Slam
+
+_MS = 1_000_000
+
+
+class Mission:
+    """The nodes on one bus around one drone; ``tick()`` advances one control period."""
+
+    def __init__(self, drone: Drone, config: MissionConfig) -> None:
+        m = config.mission
+        self.config, self.drone = config, drone
+        self.bus = Bus(drone.clock, mission_registry())
+        self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
+        self.drone_node = DroneNode(self.bus, drone, config.faults)
+        self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS)
+        est = StateEstimator(config.fusion)
+        self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS)
+        self.planner = Planner(config.explore)
+        self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS)
+        self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
+                                   m.min_range_m)
+        self.comm = CommunicationNode(self.bus, self.fusion, self.control, config)
+        self.targets: list[tuple[float, float]] = []
+        self.slam_cams: list[tuple[int, np.ndarray, int]] = []
+        self.grids: list[tuple[float, OccupancyGrid]] = []
+        self.bus.subscribe("/planner/strategy", self._on_strategy)
+        self.bus.subscribe("/slam/status", self._on_status)
+        self._pose = self.bus.subscribe_latest("/slam/pose")
+
+    def _on_strategy(self, s: Strategy) -> None:
+        if s.drone_state is DroneState.SENDING_ACTION:
+            self.targets.append((s.x, s.y))
+
+    def _on_status(self, s: Event) -> None:  # for the scale evaluation: GOOD SLAM poses
+        p: PoseStamped | None = self._pose.msg
+        if s.detail["quality"] == "good" and p is not None and p.header.stamp_ns == (
+                s.header.stamp_ns):
+            self.slam_cams.append((p.header.stamp_ns, np.array(p.position), s.detail["map_id"]))
+
+    @property
+    def now_ns(self) -> int:
+        return self.drone.clock.now_ns()
+
+    def tick(self) -> MissionState:
+        self.drone_node.step(self.config.mission.control_period_ms * _MS)
+        now = self.now_ns
+        self.fusion.tick(now)
+        state = self.comm.tick(now)
+        self.control.tick(now)
+        return state
+
+    def estimated_xyz(self) -> np.ndarray | None:
+        st = self.fusion.current(self.now_ns)
+        return None if st.mode.value == "uninitialised" else st.position.copy()
+
+    def close(self) -> None:
+        self.slam.close()
+
+
+class _Stop:
+    """SIGINT / SIGTERM during a mission: land and finalise (a second signal interrupts)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[_Stop]:
+    stop = _Stop()
+    old = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, stop)
+    except ValueError:  # not the main thread: no handlers, Ctrl-C is the caller's business
+        pass
+    try:
+        yield stop
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def _progress(mission: Mission, wall0: float, end: str = "\r") -> None:
+    comm = mission.comm
+    occ = mission.planner.occupancy
+    free_m2 = float(occ.known_free.sum()) * occ.geometry.resolution_m ** 2
+    bat = comm.nav.msg.battery_pct if comm.nav.msg is not None else float("nan")
+    t = comm.flight_time_s(mission.now_ns)
+    rtf = mission.now_ns * 1e-9 / max(time.perf_counter() - wall0, 1e-9)
+    sys.stderr.write(f"[{t:6.1f} s] {comm.sm.state.value:26s} free {free_m2:5.1f} m2  "
+                     f"losses {comm.tracking_losses}  battery {bat:5.1f} %  x{rtf:.2f}   {end}")
+    sys.stderr.flush()
+
+
+_OUTCOMES = {LandingReason.COMPLETE: Outcome.COMPLETE, LandingReason.BATTERY: Outcome.BATTERY,
+             LandingReason.TIME_LIMIT: Outcome.TIME_LIMIT, LandingReason.LOST: Outcome.LOST,
+             LandingReason.ABORTED: Outcome.ABORTED}
+
+
+def configure(config: MissionConfig | None, strategy: str, max_flight_time_s: float | None
+              ) -> MissionConfig:
+    cfg = config or MissionConfig()
+    kind = StrategyKind(strategy)
+    cfg = dataclasses.replace(cfg, explore=dataclasses.replace(cfg.explore, strategy=kind))
+    if max_flight_time_s is not None:
+        cfg = dataclasses.replace(cfg, mission=dataclasses.replace(
+            cfg.mission, max_flight_time_s=float(max_flight_time_s)))
+    return cfg
+
+
+def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: float,
+        sim_limit_s: float = 1500.0) -> None:
+    """Tick until LANDED (a stop request lands first); truth is only sampled, never used."""
+    last_print, next_grid = 0.0, 0.0
+    m = mission.config.mission
+    while mission.comm.sm.state is not MissionState.LANDED:
+        if stop.requested:
+            mission.comm.user_land = True
+        mission.tick()
+        truth.sample(mission.now_ns, mission.estimated_xyz())
+        t = mission.comm.flight_time_s(mission.now_ns)
+        if mission.comm.takeoff_ns is not None and t >= next_grid:
+            next_grid += m.coverage_sample_s
+            h = Header(0, mission.now_ns, "map")
+            mission.grids.append((t, mission.planner.occupancy_msg(h)))
+        if progress and time.perf_counter() - last_print > 0.5:
+            last_print = time.perf_counter()
+            _progress(mission, wall0)
+        if mission.now_ns * 1e-9 > sim_limit_s:
+            mission.comm.user_land = True
+    if progress:
+        _progress(mission, wall0, end="\n")
+
+
+def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynamic",
+            max_flight_time_s: float | None = None, progress: bool = True,
+            config: MissionConfig | None = None) -> RunReport:
+    """Fly one mission and write report.json, map.png, coverage.png and run.mcap in out_dir.
+
+    ``room``: a built-in name, a YAML path or a ``Room`` (a malformed file raises ``RoomError``
+    naming the field, before take-off). On SIGINT/SIGTERM the drone lands and the report says
+    ``aborted``; the function then raises ``KeyboardInterrupt`` (after every file is written).
+    """
+    from monoexplore.sim.drone import make_sim_drone
+    from monoexplore.world import load_room
+    from monoexplore.world.room import Room
+
+    cfg = configure(config, strategy, max_flight_time_s)
+    room_obj = room if isinstance(room, Room) else load_room(room)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    drone = make_sim_drone(room_obj, seed=seed)
+    mission = Mission(drone, cfg)
+    truth = TruthLog(drone.truth)
+    wall0 = time.perf_counter()
+    wall, failure = 0.0, None
+    meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy}
+    try:
+        with _stop_on_signals() as stop, McapRecorder(out / "run.mcap", mission.bus, cfg.recorder,
+                                                      metadata=meta) as rec:
+            info = yaml.safe_dump(drone.camera.to_camera_info(), sort_keys=False)
+            rec.add_attachment("camera_info.yaml", info.encode(), "application/yaml", 0)
+            try:
+                fly(mission, stop, truth, progress, wall0)
+            except Exception:
+                failure = _emergency_landing(mission)  # a bug must not leave it flying
+                raise
+            finally:
+                wall = time.perf_counter() - wall0
+                if failure is None and mission.comm.sm.state is not MissionState.LANDED:
+                    failure = _emergency_landing(mission)
+        report = evaluate_run(room_obj, truth, _record(mission, room_obj.name, seed, strategy,
+                                                       wall), out)
+        write_report(report, out / "report.json")
+    except BaseException:
+        if failure is not None:  # still leave a report (outcome aborted) behind
+            with contextlib.suppress(Exception):
+                write_report(evaluate_run(room_obj, truth, _record(
+                    mission, room_obj.name, seed, strategy, wall), out), out / "report.json")
+        raise
+    finally:
+        mission.close()
+        drone.close()
+    if stop.requested:
+        raise KeyboardInterrupt
+    return report
+
+
+def _emergency_landing(mission: Mission, timeout_s: float = 20.0) -> str:
+    """The loop failed (an exception or a signal): land the drone directly, no autonomy."""
+    mission.comm.sm.reason = mission.comm.sm.reason or LandingReason.ABORTED
+    with contextlib.suppress(Exception):
+        mission.drone.send(CmdVel())
+        mission.drone.land()
+        for _ in range(int(timeout_s / 0.1)):
+            mission.drone.spin(100 * _MS)
+            if mission.drone.truth.flight_state.name in ("LANDED", "CRASHED"):
+                break
+    mission.comm.touchdown_ns = mission.comm.touchdown_ns or mission.now_ns
+    return "emergency landing"
+
+
+def _record(mission: Mission, room_name: str, seed: int, strategy: str, wall_s: float
+            ) -> RunRecord:
+    comm, planner = mission.comm, mission.planner
+    reason = comm.sm.reason or LandingReason.ABORTED
+    snap = mission.slam.map_snapshot()
+    st = mission.fusion.current(mission.now_ns)
+    return RunRecord(
+        room_name=room_name, seed=seed, strategy=strategy, outcome=_OUTCOMES[reason],
+        flight_time_s=comm.flight_time_s(mission.now_ns), wall_time_s=wall_s,
+        grids=mission.grids, final_grid=planner.occupancy_msg(Header(0, mission.now_ns, "map")),
+        visited_mask=planner.visited.visited.copy(), targets_xy=np.array(mission.targets),
+        est_scale=st.scale, slam_cams=mission.slam_cams, tracking_losses=comm.tracking_losses,
+        recoveries=comm.recoveries, slam_track_ms=mission.slam_node.track_ms,
+        planner_ms=list(planner.decision_ms), keyframes=snap.n_keyframes,
+        map_points=snap.n_points)

@@ -1,0 +1,131 @@
+"""The drone's mission states (thesis Fig. 4.7) as an explicit transition table.
+
+Take-off and initialisation -> HOVERING -> (task) MOVING -> (target reached) HOVERING ...; a
+SLAM loss in HOVERING or MOVING -> PTAM_TRACKING_LOST (warning with the pose, the place marked
+not explorable, task cancelled) -> PTAM_TRACKING_RECOVERING (the emergency thread) ->
+HOVERING. Landing when nothing is left to explore, at the battery reserve, at the time limit,
+on the user's command, when initialisation or recovery fails, or when the sensors go stale.
+Any (state, event) pair not in :data:`TRANSITIONS` is refused and changes nothing.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from monoexplore.messages import DroneState
+
+
+class MissionState(enum.Enum):
+    INITIALISING = "initialising"  # take-off + autoInit (PTAM initialisation, scale)
+    HOVERING = "hovering"  # waiting for a task from the exploration manager
+    MOVING = "moving"  # flying a task
+    PTAM_TRACKING_LOST = "ptam_tracking_lost"
+    PTAM_TRACKING_RECOVERING = "ptam_tracking_recovering"
+    LANDING = "landing"
+    LANDED = "landed"  # final
+
+
+class MissionEvent(enum.Enum):
+    INIT_DONE = "init_done"
+    INIT_FAILED = "init_failed"
+    TASK_RECEIVED = "task_received"
+    TARGET_REACHED = "target_reached"
+    TASK_ABANDONED = "task_abandoned"  # timeout: hover and ask again
+    TRACKING_LOST = "tracking_lost"
+    RECOVERY_STARTED = "recovery_started"
+    TRACKING_REGAINED = "tracking_regained"
+    RECOVERY_FAILED = "recovery_failed"
+    NOTHING_TO_EXPLORE = "nothing_to_explore"
+    BATTERY_LOW = "battery_low"
+    TIME_LIMIT = "time_limit"
+    USER_LAND = "user_land"
+    SENSORS_STALE = "sensors_stale"
+    TOUCHDOWN = "touchdown"
+
+
+class LandingReason(enum.Enum):
+    """Why the mission ended; maps 1:1 to the report's outcome (crashes come from the drone)."""
+
+    COMPLETE = "complete"
+    BATTERY = "battery"
+    TIME_LIMIT = "time_limit"
+    LOST = "lost"
+    ABORTED = "aborted"
+
+
+_S, _E = MissionState, MissionEvent
+_FLYING = (_S.INITIALISING, _S.HOVERING, _S.MOVING, _S.PTAM_TRACKING_LOST,
+           _S.PTAM_TRACKING_RECOVERING)
+
+_TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
+    (_S.INITIALISING, _E.INIT_DONE): _S.HOVERING,
+    (_S.INITIALISING, _E.INIT_FAILED): _S.LANDING,
+    (_S.HOVERING, _E.TASK_RECEIVED): _S.MOVING,
+    (_S.HOVERING, _E.NOTHING_TO_EXPLORE): _S.LANDING,
+    (_S.MOVING, _E.TARGET_REACHED): _S.HOVERING,
+    (_S.MOVING, _E.TASK_ABANDONED): _S.HOVERING,
+    (_S.HOVERING, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
+    (_S.MOVING, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
+    (_S.PTAM_TRACKING_LOST, _E.RECOVERY_STARTED): _S.PTAM_TRACKING_RECOVERING,
+    (_S.PTAM_TRACKING_RECOVERING, _E.TRACKING_REGAINED): _S.HOVERING,
+    (_S.PTAM_TRACKING_RECOVERING, _E.RECOVERY_FAILED): _S.LANDING,
+    (_S.LANDING, _E.TOUCHDOWN): _S.LANDED,
+}
+for _state in _FLYING:
+    for _event in (_E.BATTERY_LOW, _E.TIME_LIMIT, _E.USER_LAND, _E.SENSORS_STALE):
+        _TABLE[(_state, _event)] = _S.LANDING
+    _TABLE[(_state, _E.TOUCHDOWN)] = _S.LANDED  # e.g. a forced landing by the firmware
+
+TRANSITIONS: Mapping[tuple[MissionState, MissionEvent], MissionState] = MappingProxyType(_TABLE)
+
+#: the reason recorded when an event starts the landing
+LANDING_REASONS: Mapping[MissionEvent, LandingReason] = MappingProxyType({
+    _E.NOTHING_TO_EXPLORE: LandingReason.COMPLETE,
+    _E.BATTERY_LOW: LandingReason.BATTERY,
+    _E.TIME_LIMIT: LandingReason.TIME_LIMIT,
+    _E.USER_LAND: LandingReason.ABORTED,
+    _E.INIT_FAILED: LandingReason.LOST,
+    _E.RECOVERY_FAILED: LandingReason.LOST,
+    _E.SENSORS_STALE: LandingReason.LOST,
+    _E.TOUCHDOWN: LandingReason.BATTERY,  # touchdown while flying: the firmware's forced landing
+})
+
+#: thesis §5.3.2: the ``Strategy.drone_state`` the communication node publishes in each state
+STRATEGY_STATE: Mapping[MissionState, DroneState] = MappingProxyType({
+    _S.HOVERING: DroneState.DRONE_HOVERING,
+    _S.MOVING: DroneState.DRONE_MOVING,
+    _S.PTAM_TRACKING_LOST: DroneState.DRONE_AVOIDING,
+    _S.PTAM_TRACKING_RECOVERING: DroneState.DRONE_AVOIDING,
+})
+
+
+def next_state(state: MissionState, event: MissionEvent) -> MissionState | None:
+    """The transition for ``(state, event)``, or None if the table refuses it."""
+    return TRANSITIONS.get((state, event))
+
+
+class MissionStateMachine:
+    """Holds the state, applies events through the table, remembers why it landed."""
+
+    def __init__(self) -> None:
+        self.state = MissionState.INITIALISING
+        self.reason: LandingReason | None = None
+        self.history: list[tuple[int, MissionState, MissionEvent, MissionState]] = []
+
+    def fire(self, event: MissionEvent, stamp_ns: int = 0) -> bool:
+        """Apply ``event``; True if the state changed (refused pairs change nothing)."""
+        new = next_state(self.state, event)
+        if new is None:
+            return False
+        if new is MissionState.LANDING or (new is MissionState.LANDED
+                                           and self.reason is None):
+            self.reason = self.reason or LANDING_REASONS.get(event)
+        self.history.append((int(stamp_ns), self.state, event, new))
+        self.state = new
+        return True
+
+    @property
+    def flying(self) -> bool:
+        return self.state in _FLYING

@@ -1,0 +1,29 @@
+"""The mission's topics beyond the project table (``bus/topics.py``): added with
+``TopicRegistry.extended`` so the shared table stays as it is."""
+
+from __future__ import annotations
+
+from monoexplore.bus import TopicRegistry, TopicSpec, default_registry
+from monoexplore.messages import Event, Path, PointCloud
+
+SLAM_STATUS = TopicSpec(
+    "/slam/status", Event, 30.0, True, 0.5, min_rate_hz=10.0, publisher="slam",
+    subscribers=("fusion", "communication", "explore"),
+    description="per frame: SLAM quality/state/map_id/tracked (the pose is on /slam/pose)")
+SLAM_MAP = TopicSpec(
+    "/slam/map", PointCloud, None, False, None, publisher="slam", subscribers=("fusion",),
+    description="the whole SLAM map in the SLAM's own frame and scale (not recorded: "
+                "/slam/points carries it in the map frame)")
+MISSION_STATE = TopicSpec(
+    "/mission/state", Event, None, True, None, publisher="communication",
+    subscribers=("viz", "eval"), description="mission state transitions (thesis Fig. 4.7)")
+
+PLANNER_PATH = TopicSpec(
+    "/planner/path", Path, None, True, None, publisher="explore",
+    subscribers=("communication", "viz"),
+    description="the planned path to the next target (nearest_frontier), before its "
+                "SENDING_ACTION (same header seq)")
+
+
+def mission_registry() -> TopicRegistry:
+    return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH)

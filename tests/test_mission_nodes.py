@@ -1,0 +1,245 @@
+"""The thin node harnesses on a bus with fakes: stale input -> hover, blackout injection, the
+exploration node's Strategy exchange, and the communication node's landing rules."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from monoexplore.bus import Bus
+from monoexplore.clock import SimClock
+from monoexplore.control import PidController, Waypoint
+from monoexplore.explore import Planner
+from monoexplore.fusion.types import EstimatorMode, FilterState, TrackingQuality
+from monoexplore.messages import (
+    CmdVel,
+    Direction,
+    DroneState,
+    Event,
+    FlightState,
+    Header,
+    Image,
+    Navdata,
+    PointCloud,
+    PoseStamped,
+    Rotation,
+    Strategy,
+)
+from monoexplore.mission.config import FaultConfig, MissionConfig, MissionParams
+from monoexplore.mission.nodes import (
+    NOTHING_TO_EXPLORE,
+    ControlNode,
+    DroneNode,
+    ExplorationNode,
+)
+from monoexplore.mission.state_machine import LandingReason, MissionEvent, MissionState
+from monoexplore.mission.topics import mission_registry
+
+MS = 1_000_000
+
+
+def nav(t_ns: int, battery: float = 90.0, state=FlightState.HOVERING) -> Navdata:
+    return Navdata(Header(0, t_ns, "base_link"), 0, 0, 0, 0, 0, 0, 1.0, battery, state)
+
+
+def fstate(t_ns=0) -> FilterState:
+    x = np.zeros(10)
+    x[2] = 1.0
+    return FilterState(t_ns, x, np.eye(10), EstimatorMode.VISUAL, TrackingQuality.GOOD, 1.0,
+                       1.0, 0.01, 0.0, 1.0)
+
+
+class FakeFusion:
+    def predicted(self, now_ns):
+        return fstate(now_ns)
+
+    current = predicted
+
+
+def test_control_hovers_when_navdata_is_stale():
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    sent: list[CmdVel] = []
+    bus.subscribe("/cmd_vel", sent.append)
+    ctl = ControlNode(bus, FakeFusion(), PidController())
+    ctl.hold(Waypoint(2.0, 0.0, 1.0, 0.0), 0)
+    for k in range(20):  # navdata at 200 Hz: alive
+        clock.set_ns(k * 5 * MS)
+        bus.publish("/drone/navdata", nav(clock.now_ns()))
+    ctl.tick(clock.now_ns())
+    assert sent[-1].linear_x > 0.1  # PID flies towards x = 2
+    clock.set_ns(clock.now_ns() + 300 * MS)  # 0.3 s without navdata (limit 0.1 s)
+    ctl.tick(clock.now_ns())
+    assert sent[-1] == CmdVel() and ctl.stale_hovers == 1
+
+
+class FakeDrone:
+    def __init__(self, clock):
+        self.clock, self.sent, self.cmds = clock, [], []
+
+    def spin(self, duration_ns):
+        t0 = self.clock.now_ns()
+        self.clock.set_ns(t0 + duration_ns)
+        img = np.full((4, 4, 3), 128, np.uint8)
+        return [Image(Header(0, t0 + duration_ns, "camera"), img)]
+
+    def send(self, cmd):
+        self.sent.append(cmd)
+
+    def takeoff(self):
+        self.cmds.append("takeoff")
+
+    def land(self):
+        self.cmds.append("land")
+
+
+def test_drone_node_blacks_out_the_camera_for_the_configured_window():
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    images = bus.subscribe_inbox("/drone/image", maxlen=1000)
+    drone = FakeDrone(clock)
+    node = DroneNode(bus, drone, FaultConfig(blackout_start_s=1.0, blackout_duration_s=0.5))
+    bus.publish("/events", Event(Header(0, 0, "map"), "drone_command", {"action": "takeoff"}))
+    assert drone.cmds == ["takeoff"]
+    for _ in range(20):
+        node.step(100 * MS)
+    dark = [m.header.stamp_ns / 1e9 for m in images.drain() if not m.data.any()]
+    assert np.allclose(dark, [1.0, 1.1, 1.2, 1.3, 1.4])
+    bus.publish("/cmd_vel", CmdVel(linear_x=0.3))
+    assert drone.sent[-1].linear_x == 0.3
+
+
+def pose_msg(x, y, t_ns) -> PoseStamped:
+    return PoseStamped(Header(1, t_ns, "map"), (x, y, 1.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def request(state: DroneState, x=0.0, y=0.0) -> Strategy:
+    return Strategy(Header(1, 0, "map"), state, x, y, 1.0, 0.0, 1.0, Direction.FORWARD, 0,
+                    Rotation.CLOCKWISE)
+
+
+def status(t_ns) -> Event:
+    return Event(Header(1, t_ns, "slam"), "slam_track",
+                 {"quality": "good", "state": "tracking", "map_id": 0, "tracked": 100,
+                  "has_pose": True, "events": []})
+
+
+def box_room_cloud(half=3.0, n=60) -> np.ndarray:
+    s = np.linspace(-half, half, n)
+    pts = []
+    for z in (0.5, 1.0, 1.5):
+        for v in s:
+            pts += [(v, half, z), (v, -half, z), (half, v, z), (-half, v, z)]
+    return np.array(pts, dtype=float)
+
+
+def test_exploration_node_answers_hovering_with_an_action_and_marks_avoiding():
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    node = ExplorationNode(bus, Planner(MissionConfig().explore), 200 * MS)
+    answers, events = [], []
+    bus.subscribe("/planner/strategy", lambda s: answers.append(s)
+                  if s.drone_state is DroneState.SENDING_ACTION else None)
+    bus.subscribe("/events", events.append)
+    bus.publish("/slam/points", PointCloud(Header(1, 0, "map"), box_room_cloud()))
+    bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))  # activates the node
+    for k in range(8):
+        clock.set_ns((k + 1) * 250 * MS)
+        bus.publish("/slam/status", status(clock.now_ns()))
+        bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
+    bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))
+    assert answers, [e.name for e in events]
+    a = answers[-1]
+    assert np.hypot(a.x, a.y) > 0.2 and max(abs(a.x), abs(a.y)) <= 3.0 - 1.2 + 0.1
+    bus.publish("/planner/strategy", request(DroneState.DRONE_AVOIDING, 1.0, 1.0))
+    assert node.planner.visited.no_explore.any()
+
+
+def test_exploration_node_reports_nothing_to_explore_without_a_map():
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    ExplorationNode(bus, Planner(MissionConfig().explore), 200 * MS)
+    events = []
+    bus.subscribe("/events", events.append)
+    bus.publish("/ekf/pose", pose_msg(0.0, 0.0, 0))
+    bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))
+    assert [e.name for e in events] == [NOTHING_TO_EXPLORE]
+
+
+def comm_with(params: MissionParams):
+    from monoexplore.mission.communication import CommunicationNode
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    fusion = FakeFusion()
+    ctl = ControlNode(bus, fusion, PidController())
+    comm = CommunicationNode(bus, fusion, ctl, MissionConfig(mission=params))
+    landed = []
+    bus.subscribe("/events", lambda e: landed.append(e.detail.get("action"))
+                  if e.name == "drone_command" else None)
+    return clock, bus, comm, landed
+
+
+def test_battery_reserve_lands_with_outcome_battery():
+    _clock, bus, comm, cmds = comm_with(MissionParams(battery_reserve_pct=20.0))
+    bus.publish("/drone/navdata", nav(0))
+    comm.tick(0)
+    assert "takeoff" in cmds
+    bus.publish("/drone/navdata", nav(10 * MS, battery=19.5))
+    comm.tick(10 * MS)
+    assert comm.sm.state is MissionState.LANDING and comm.sm.reason is LandingReason.BATTERY
+    assert cmds[-1] == "land"
+
+
+def test_stale_navdata_in_flight_lands():
+    clock, bus, comm, _cmds = comm_with(MissionParams(navdata_land_after_s=2.0))
+    bus.publish("/drone/navdata", nav(0))
+    comm.tick(0)
+    clock.set_ns(2_500 * MS)
+    comm.tick(clock.now_ns())
+    assert comm.sm.state is MissionState.LANDING and comm.sm.reason is LandingReason.LOST
+
+
+def test_recovery_lands_when_navdata_odometry_says_it_wanders_blind():
+    """The EKF can be pinned by wrong SLAM poses; the navdata ground speed cannot: more than
+    max_blind_travel_m of it during a recovery lands the drone."""
+    clock, bus, comm, _cmds = comm_with(MissionParams(max_blind_travel_m=1.0,
+                                                     recovery_timeout_s=60.0))
+    comm.recovery.remember(0.0, 0.0, 1.0, 0.0)
+    comm.sm.state = MissionState.HOVERING  # as after autoInit
+    comm._airborne_once = True
+    comm._fire(MissionEvent.TRACKING_LOST, 0)
+    assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
+    t = 0
+    for _ in range(300):  # 1.5 s at 200 Hz, 1 m/s ground speed: 1.5 m of blind travel
+        t += 5 * MS
+        clock.set_ns(t)
+        n = nav(t)
+        bus.publish("/drone/navdata", Navdata(n.header, 0, 0, 0, 1.0, 0.0, 0, 1.0, 90.0,
+                                              FlightState.FLYING))
+        comm.tick(t)
+        if comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING:
+            break
+    assert comm.sm.state in (MissionState.LANDING, MissionState.LANDED)
+    assert comm.sm.reason is LandingReason.LOST
+    assert 1.0 < comm.odometry_m < 1.1
+
+
+def test_control_climbs_when_the_altimeter_says_it_skims_a_surface():
+    from monoexplore.messages import Altimeter
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    sent: list[CmdVel] = []
+    bus.subscribe("/cmd_vel", sent.append)
+    ctl = ControlNode(bus, FakeFusion(), PidController(), min_range_m=0.45)
+    ctl.hold(Waypoint(0.0, 0.0, 1.0, 0.0), 0)
+    bus.publish("/drone/navdata", nav(0, state=FlightState.FLYING))
+    bus.publish("/drone/altimeter", Altimeter(Header(0, 0, "sonar"), 0.6))
+    ctl.tick(0)
+    assert sent[-1].linear_z < 0.3 and ctl.low_climbs == 0  # high enough: PID as is
+    bus.publish("/drone/altimeter", Altimeter(Header(0, 1, "sonar"), 0.3))  # over a desk top
+    ctl.tick(1)
+    assert sent[-1].linear_z == 0.3 and ctl.low_climbs == 1
+    bus.publish("/drone/navdata", nav(2, state=FlightState.LANDING))  # landing: no override
+    ctl.tick(2)
+    assert ctl.low_climbs == 1

@@ -1,0 +1,97 @@
+"""End to end: one short real mission (simulator + SLAM + EKF + PID + planner, no truth in the
+loop), its files, its recording and its replay; a malformed room refused before take-off."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from monoexplore.bus import read_recording, scan_recording
+from monoexplore.errors import RoomError
+from monoexplore.eval import load_report
+from monoexplore.mission.replay import replay_run
+from monoexplore.mission.runner import explore
+from monoexplore.mission.topics import mission_registry
+from monoexplore.world import builtin_rooms
+
+FLIGHT_S = 16.0
+
+
+def airlab_path() -> Path:
+    import monoexplore.world as w
+
+    found = sorted(Path(w.__file__).parent.rglob("airlab*.yaml"))
+    assert found, "built-in airlab.yaml not found"
+    return found[0]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mission")
+    report = explore(str(airlab_path()), 1, out, max_flight_time_s=FLIGHT_S, progress=False)
+    return out, report
+
+
+def test_short_mission_flies_safely_and_writes_every_file(run):
+    out, report = run
+    for name in ("report.json", "map.png", "coverage.png", "run.mcap"):
+        assert (out / name).stat().st_size > 0, name
+    loaded = load_report(out / "report.json")  # strict: every DESIGN §4 key, valid values
+    assert loaded == report
+    assert report.room == "airlab"  # a room file by path works like the built-in room
+    assert report.outcome.value == "time_limit"
+    assert report.collisions == 0 and report.min_clearance_m >= 0.3
+    assert FLIGHT_S <= report.flight_time_s <= FLIGHT_S + 10.0
+    assert 0.0 < report.coverage <= 1.0 and report.keyframes >= 2
+    assert report.ate_rmse_m is not None and report.ate_rmse_m < 0.5
+    assert report.coverage_curve[-1][0] == pytest.approx(report.flight_time_s)
+
+
+def test_state_machine_went_through_init_then_tasks_then_landing(run):
+    out, _ = run
+    steps = [rm.msg.detail for rm in read_recording(out / "run.mcap", ["/mission/state"])]
+    assert steps[0]["event"] == "init_done" and steps[0]["to"] == "hovering"
+    assert any(s["event"] == "task_received" for s in steps)
+    assert [s["to"] for s in steps[-2:]] == ["landing", "landed"]
+    assert steps[-2]["event"] == "time_limit"
+
+
+def test_recording_has_every_logged_topic_and_is_complete(run):
+    out, _ = run
+    info = scan_recording(out / "run.mcap")
+    assert info.complete
+    logged = {s.name for s in mission_registry().logged()} - {"/planner/path"}  # frontier only
+    missing = {t for t in logged if info.topics.get(t, ("", 0))[1] == 0}
+    assert not missing, f"never published: {missing}"
+    assert info.metadata["monoexplore"]["strategy"] == "dynamic"
+
+
+def test_rosbags_reads_the_recording(run):
+    rosbags = pytest.importorskip("rosbags.highlevel")
+    out, _ = run
+    with rosbags.AnyReader([out / "run.mcap"]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/planner/strategy"]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+    assert msgs and {m.drone_state for m in msgs} <= {0, 1, 2, 3}
+    assert 3 in {m.drone_state for m in msgs}  # SENDING_ACTION answers are there
+
+
+def test_replay_makes_the_same_decisions(run):
+    out, _ = run
+    result = replay_run(out / "run.mcap")
+    assert result["decisions_recorded"] >= 1
+    assert result["same_decisions"], json.dumps(result["mismatches"], indent=1)
+
+
+def test_malformed_room_is_refused_before_take_off(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(airlab_path().read_text().replace("ceiling: 2.7", "ceiling: -1"))
+    with pytest.raises(RoomError, match="ceiling"):
+        explore(bad, 1, tmp_path / "out", max_flight_time_s=5, progress=False)
+    assert not (tmp_path / "out" / "run.mcap").exists()
+
+
+def test_builtin_rooms_include_the_acceptance_rooms():
+    assert {"airlab", "office", "bare"} <= set(builtin_rooms())
