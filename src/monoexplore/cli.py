@@ -107,10 +107,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_main(args: argparse.Namespace) -> int:
-    from monoexplore.sim.record import main_job
+def cmd_demo(args: argparse.Namespace) -> int:
+    from monoexplore.sim.record import survey_demo
 
-    _print_json(main_job(args.room, args.out, seed=args.seed))
+    _print_json(survey_demo(args.room, args.out, seed=args.seed))
     return 0
 
 
@@ -199,11 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="dataset folder to create")
     s.set_defaults(func=cmd_record)
 
-    s = sub.add_parser("main", help="the README's main job on a built-in room")
+    s = sub.add_parser("demo", help="record the scripted survey of a room and draw it")
     s.add_argument("--room", default="airlab", help=room_help)
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--out", default="runs/airlab")
-    s.set_defaults(func=cmd_main)
+    s.set_defaults(func=cmd_demo)
 
     strategies = ["dynamic", "circle", "star", "double_half_star", "nearest_frontier"]
     s = sub.add_parser("explore", help="fly an autonomous exploration mission (the main job)")

@@ -156,8 +156,8 @@ def record_dataset(
 
 
 
-def main_job(room_spec: str | Path, out_dir: str | Path, seed: int = 1) -> dict:
-    """The README's main job until the autonomous mission lands: fly the 60 s survey of a
+def survey_demo(room_spec: str | Path, out_dir: str | Path, seed: int = 1) -> dict:
+    """``monoexplore demo``: a quick look at the simulator. Fly the scripted 60 s survey of a
     room, record it, and draw the flown path over the true floor plan plus camera frames."""
     from monoexplore.dataset import EurocDataset
     from monoexplore.geometry.transforms import quat_to_rpy
