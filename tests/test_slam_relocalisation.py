@@ -14,17 +14,6 @@ from test_slam_scene import box_room, pose, sideways_then_arc
 from test_slam_system import DT_NS, alignment, run  # noqa: F401
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_blas_thread():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(1, "blas"):
-        yield
-
-
 @pytest.fixture(scope="module")
 def scene():
     return box_room()

@@ -18,16 +18,6 @@ from test_slam_scene import box_room, image_msg, sideways_then_arc
 DT_NS = 33_333_333
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_blas_thread():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(1, "blas"):
-        yield
-
 
 @pytest.fixture(scope="module")
 def scene():
