@@ -8,7 +8,7 @@ import json
 import math
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -23,21 +23,18 @@ from monoexplore.control import (
 from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
 from monoexplore.control.config import TargetConfig
 from monoexplore.eval.trajectory import umeyama
-from monoexplore.fusion import FusionConfig, SlamObservation, StateEstimator
-from monoexplore.fusion.config import DelayConfig, MotionModelParams, VelocityFrame
+from monoexplore.fusion import SlamObservation, StateEstimator
+from monoexplore.fusion.config import DelayConfig, MotionModelParams
 from monoexplore.fusion.types import PUBLIC_DIM, S
 from monoexplore.geometry.transforms import rot_z
 from monoexplore.messages import Altimeter, CmdVel, Image, Navdata
+from monoexplore.mission.config import simulator_fusion_config
 from monoexplore.sim.drone import make_sim_drone
 from monoexplore.slam import Slam, SlamState, TrackingQuality
 
 TICK_NS = 20_000_000
 SUB_NS = 5_000_000
 
-#: identified from two 120 s excitation flights of the simulator (navdata + commands only, see
-#: monoexplore.fusion.identify); the control delay identified was 0 ms.
-IDENTIFIED = MotionModelParams(c1=0.63, c2=15.5, c3=10.0, c4=0.2097, c5=10.5, c6=1.74, c7=2.03,
-                               c8=0.694, descent_factor=1.0, tilt_command_limit=1.0)
 
 
 @dataclass
@@ -188,10 +185,9 @@ def bench_control(
 
 def _bench_control(room: str, seed: int, tum_defaults: bool) -> dict:
     drone = make_sim_drone(room, seed=seed)
-    fusion = FusionConfig(motion=IDENTIFIED, delay=DelayConfig(control_delay_ms=0.0),
-                          velocity_frame=VelocityFrame.HEADING, t_body_cam_m=(0.12, 0.0, 0.0))
+    fusion = simulator_fusion_config()  # the constants identified from recorded sim flights
     if tum_defaults:  # tum_ardrone's constants and 100 ms control delay
-        fusion = FusionConfig(velocity_frame=VelocityFrame.HEADING, t_body_cam_m=(0.12, 0.0, 0.0))
+        fusion = replace(fusion, motion=MotionModelParams(), delay=DelayConfig())
     run = Run(drone, Slam(drone.camera), StateEstimator(fusion))
     run.p0 = drone.truth.position.copy()
     run.p0[2] = 0.0

@@ -8,6 +8,7 @@ ground truth, it lives in the simulator and is never part of the autonomy stack.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -174,5 +175,5 @@ def survey_demo(room_spec: str | Path, out_dir: str | Path, seed: int = 1) -> di
     picks = np.linspace(0, len(ds) - 1, 4).astype(int)
     save_mosaic([ds.load_image(int(i)) for i in picks], out / "camera.png")
     summary.update(trajectory_png=str(out / "trajectory.png"), camera_png=str(out / "camera.png"))
-    (out / "summary.json").write_text(__import__("json").dumps(summary, indent=2))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
