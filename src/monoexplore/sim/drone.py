@@ -48,6 +48,7 @@ class SimConfig:
     image_noise_std: float = 2.0
     auto_exposure: bool = False
     seed: int = 0
+    render_worker: bool = False  # render in a worker process, pipelined (render_process.py)
 
     def __post_init__(self) -> None:
         """Sensor rates must not exceed the physics rate (checked once, at start-up)."""
@@ -194,6 +195,7 @@ def make_sim_drone(
     ``seed`` (if given) replaces ``config.seed``; it seeds dynamics, sensors and image noise.
     """
     from monoexplore.sim.render import MujocoRenderer
+    from monoexplore.sim.render_process import ProcessRenderer, RenderSpec
     from monoexplore.sim.scene import RoomScene
     from monoexplore.world import load_room
     from monoexplore.world.room import Room
@@ -205,8 +207,13 @@ def make_sim_drone(
         room_spec_or_room if isinstance(room_spec_or_room, Room) else load_room(room_spec_or_room)
     )
     scene = RoomScene(room, texels_per_m=cfg.texels_per_m)
-    renderer = MujocoRenderer(
-        scene, cfg.camera, noise_std=cfg.image_noise_std, auto_exposure=cfg.auto_exposure,
-        seed=cfg.seed,
-    )  # fmt: skip
+    renderer: MujocoRenderer | ProcessRenderer
+    if cfg.render_worker:
+        renderer = ProcessRenderer(RenderSpec(
+            room, cfg.camera, cfg.texels_per_m, cfg.image_noise_std, cfg.auto_exposure, cfg.seed))
+    else:
+        renderer = MujocoRenderer(
+            scene, cfg.camera, noise_std=cfg.image_noise_std, auto_exposure=cfg.auto_exposure,
+            seed=cfg.seed,
+        )  # fmt: skip
     return SimDrone(scene, renderer, room.start.position, room.start.yaw, cfg)

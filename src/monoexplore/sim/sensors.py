@@ -165,6 +165,14 @@ class Schedule:
         return True
 
 
+@dataclass(frozen=True)
+class _PendingImage:
+    """A frame handed to a pipelined renderer at capture, collected on arrival."""
+
+    header: Header
+    ticket: int
+
+
 class SensorSuite:
     """Samples every sensor that is due at a physics tick and delivers after the latency.
 
@@ -225,7 +233,8 @@ class SensorSuite:
         out: list[SensorMessage] = []
         q = self._queue
         while q and q[0][0] <= now_ns:
-            out.append(heapq.heappop(q)[2])
+            msg = heapq.heappop(q)[2]
+            out.append(self._collect(msg) if isinstance(msg, _PendingImage) else msg)
         return out
 
     def _push(self, name: str, msg: SensorMessage) -> None:
@@ -298,11 +307,19 @@ class SensorSuite:
         header = self._header("camera", now_ns, "camera")  # a dropped frame leaves a seq gap
         if self._renderer is None or self._rng["camera"].random() < self.config.camera_drop_prob:
             return None
-        data = self._renderer.render(self.camera_pose(s))
-        cam = self._camera
+        submit = getattr(self._renderer, "submit", None)
+        if callable(submit):  # a pipelined renderer: collect the frame when it arrives
+            return _PendingImage(header, submit(self.camera_pose(s)))  # type: ignore[return-value]
+        return self._checked(Image(header, self._renderer.render(self.camera_pose(s))))
+
+    def _collect(self, p: _PendingImage) -> Image:
+        return self._checked(Image(p.header, self._renderer.result(p.ticket)))  # type: ignore[union-attr]
+
+    def _checked(self, img: Image) -> Image:
+        data, cam = img.data, self._camera
         if data.shape[:2] != (cam.height, cam.width) or data.dtype.name != "uint8":
             raise SensorError(
                 f"renderer returned a {data.dtype} image of shape {data.shape}, expected uint8 "
                 f"({cam.height}, {cam.width}, 3) for camera '{cam.name}'"
             )
-        return Image(header, data)
+        return img

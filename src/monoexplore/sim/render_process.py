@@ -1,0 +1,170 @@
+"""Rendering in a worker process, pipelined with the simulation (real parallelism on 2 cores).
+
+MuJoCo's render calls and the autonomy stack's Python both want the interpreter lock, so a
+render *thread* gains little; a worker process does. :class:`ProcessRenderer` starts
+``python -m monoexplore.sim.render_server`` (a fresh interpreter: nothing of the caller's
+``__main__`` is re-imported), which builds the same :class:`~monoexplore.sim.render.MujocoRenderer`
+(same scene, camera, noise seed, exposure) and renders each requested pose, in request order,
+into a slot of a shared-memory ring; a one-line acknowledgement per frame comes back on a pipe.
+
+The simulator asks for a frame at capture time (:meth:`submit`) and collects it when the frame
+*arrives* (:meth:`result`), one camera latency later (100 ms: three frames): the render runs while
+the main process steps physics and tracks the previous frame. Requests are served strictly in
+order by one renderer, so the noise and exposure sequences -- and so the images -- are identical
+to in-process rendering with the same seed (tested). Also usable synchronously (:meth:`render`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import pickle
+import subprocess
+import sys
+from dataclasses import dataclass
+from multiprocessing import shared_memory
+
+import numpy as np
+
+from monoexplore.errors import MonoexploreError
+from monoexplore.geometry.camera import CameraModel
+from monoexplore.world.room import Room
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """Everything the worker needs to build the renderer (pickled to it at start)."""
+
+    room: Room
+    camera: CameraModel
+    texels_per_m: float = 160.0
+    noise_std: float = 2.0
+    auto_exposure: bool = False
+    seed: int = 0
+
+
+class RenderWorkerError(MonoexploreError):
+    """The render worker could not start, failed on a frame, or died."""
+
+
+class ProcessRenderer:
+    """A ``Renderer`` whose frames are made in a worker process, ``slots`` frames in flight."""
+
+    def __init__(self, spec: RenderSpec, slots: int = 8, start_timeout_s: float = 120.0) -> None:
+        if slots < 2:
+            raise MonoexploreError(f"ProcessRenderer needs >= 2 slots, got {slots}")
+        self.camera = spec.camera
+        shape = (spec.camera.height, spec.camera.width, 3)
+        self._shape, self._slots = shape, slots
+        self._frame_bytes = int(np.prod(shape))
+        self._shm: shared_memory.SharedMemory | None = shared_memory.SharedMemory(
+            create=True, size=self._frame_bytes * slots)
+        self._ring = np.ndarray((slots, *shape), np.uint8, buffer=self._shm.buf)
+        self._next, self._acked = 0, 0  # next ticket to hand out; tickets rendered so far
+        self._done: dict[int, np.ndarray] = {}
+        try:
+            self._proc: subprocess.Popen | None = subprocess.Popen(
+                [sys.executable, "-m", "monoexplore.sim.render_server"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        except OSError as exc:
+            self._release_shm()
+            raise RenderWorkerError(f"render worker did not start: {exc}") from exc
+        self._send((spec, self._shm.name, slots))
+        self._expect("ready", start_timeout_s)
+
+    # --- the protocol --------------------------------------------------------------------
+
+    def _send(self, obj: object) -> None:
+        proc = self._alive()
+        try:
+            pickle.dump(obj, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)  # type: ignore[arg-type]
+            proc.stdin.flush()  # type: ignore[union-attr]
+        except (OSError, ValueError) as exc:
+            raise RenderWorkerError(f"render worker is gone: {exc}") from exc
+
+    def _receive(self) -> tuple:
+        proc = self._alive()
+        try:
+            return pickle.load(proc.stdout)  # type: ignore[arg-type]
+        except (EOFError, OSError, pickle.UnpicklingError) as exc:
+            raise RenderWorkerError(f"render worker died (exit code {proc.poll()})") from exc
+
+    def _expect(self, what: str, timeout_s: float | None = None) -> tuple:
+        msg = self._receive()
+        if msg[0] == "error":
+            raise RenderWorkerError(f"render worker failed: {msg[1]}")
+        if msg[0] != what:
+            raise RenderWorkerError(f"render worker protocol: expected {what!r}, got {msg[0]!r}")
+        return msg
+
+    def _alive(self) -> subprocess.Popen:
+        if self._proc is None:
+            raise RenderWorkerError("renderer is closed")
+        return self._proc
+
+    def _collect_one(self) -> None:
+        """Wait for the oldest outstanding frame and copy it out of its slot."""
+        _, ticket = self._expect("done")
+        if ticket != self._acked:
+            raise RenderWorkerError(f"render worker out of order: {ticket} != {self._acked}")
+        self._done[ticket] = self._ring[ticket % self._slots].copy()
+        self._acked += 1
+
+    # --- the Renderer API ----------------------------------------------------------------
+
+    def submit(self, T_world_cam: np.ndarray) -> int:
+        """Queue a frame at pose ``T_world_cam``; returns the ticket for :meth:`result`."""
+        T = np.asarray(T_world_cam, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise MonoexploreError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
+        while self._next - self._acked >= self._slots - 1:  # ring full: free the oldest slot
+            self._collect_one()
+        ticket = self._next
+        self._send(("render", ticket, T))
+        self._next += 1
+        return ticket
+
+    def result(self, ticket: int) -> np.ndarray:
+        """The frame of ``ticket`` (blocks until rendered); each ticket can be read once."""
+        if not 0 <= ticket < self._next:
+            raise MonoexploreError(f"unknown render ticket {ticket}")
+        while ticket not in self._done:
+            if ticket < self._acked:
+                raise MonoexploreError(f"render ticket {ticket} was already read")
+            self._collect_one()
+        return self._done.pop(ticket)
+
+    def render(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """Synchronous: submit and wait."""
+        return self.result(self.submit(T_world_cam))
+
+    # --- lifetime ------------------------------------------------------------------------
+
+    def _release_shm(self) -> None:
+        shm, self._shm = self._shm, None
+        if shm is not None:
+            self._ring = np.zeros((0, *self._shape), np.uint8)
+            shm.close()
+            shm.unlink()
+
+    def close(self) -> None:
+        """Stop the worker and free the shared memory. Idempotent."""
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            try:
+                if proc.stdin is not None:
+                    proc.stdin.close()
+                proc.wait(timeout=10.0)
+            except (OSError, subprocess.TimeoutExpired):
+                proc.kill()
+                proc.wait()
+        self._release_shm()
+
+    def __enter__(self) -> ProcessRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown: nothing to report to
+            self.close()
