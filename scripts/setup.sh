@@ -24,6 +24,15 @@ if [ ${#need_pkgs[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
 fi
 
+# 1b. Debian's chromium for the ground station's browser tests (Playwright drives it through
+#     executable_path=/usr/bin/chromium; `playwright install` is never needed).
+if [ "${extras}" = "[dev]" ] && [ ! -x /usr/bin/chromium ]; then
+  say "installing Debian's chromium (ground-station browser tests)"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+fi
+
 # 2. Python 3.11.
 PY="${PYTHON:-}"
 if [ -z "$PY" ]; then

@@ -141,6 +141,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0 if result["same_decisions"] else 1
 
 
+def cmd_station(args: argparse.Namespace) -> int:
+    from monoexplore.station import run_station
+
+    return run_station(args.room, args.seed, args.host, args.port, args.out, args.replay)
+
+
 def _seeds(text: str) -> list[int]:
     """``5`` -> seeds 1..5; ``1,3,7`` -> those seeds."""
     try:
@@ -222,6 +228,17 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("replay", help="replay a run.mcap through the exploration manager")
     s.add_argument("recording", help="run.mcap written by `monoexplore explore`")
     s.set_defaults(func=cmd_replay)
+
+    s = sub.add_parser("station", help="the ground station: a live web GUI to watch and "
+                       "command the drone (or replay a recording)")
+    s.add_argument("--room", default="airlab", help=room_help)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--host", default="127.0.0.1", help="listen address (default localhost only)")
+    s.add_argument("--port", type=int, default=8765)
+    s.add_argument("--out", default=None, help="folder for run.mcap (default a temp folder)")
+    s.add_argument("--replay", default=None, metavar="RUN.MCAP",
+                   help="serve a recorded flight with a time slider instead")
+    s.set_defaults(func=cmd_station)
 
     s = sub.add_parser("identify", help="fit the EKF motion model to a recorded flight")
     s.add_argument("--dataset", required=True, help="a folder written by `monoexplore record`")

@@ -23,6 +23,17 @@ from monoexplore.messages import (
     Rotation,
     Strategy,
 )
+from monoexplore.mission.commands import (
+    GROUND_COMMAND,
+    REQUEST,
+    CommandRequest,
+    CommandResult,
+    CommandSource,
+    OperatorCommand,
+    OperatorPhase,
+    command_verdict,
+    operator_phase,
+)
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase
 from monoexplore.mission.nodes import (
@@ -47,8 +58,12 @@ _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
 
 
 class CommunicationNode:
+    """``auto_start`` True (``monoexplore explore``): take off and start exploring at once
+    (the node sends itself TAKEOFF + START on the first tick); False (the ground station):
+    wait on the ground for the operator's TAKEOFF, then hover after autoInit until START."""
+
     def __init__(self, bus: Bus, fusion: FusionNode, control: ControlNode,
-                 config: MissionConfig) -> None:
+                 config: MissionConfig, auto_start: bool = True) -> None:
         self.bus, self.fusion, self.control, self.cfg = bus, fusion, control, config
         m = config.mission
         self.sm = MissionStateMachine()
@@ -76,6 +91,10 @@ class CommunicationNode:
         self.odometry_m = 0.0  # navdata ground-speed path length (a sensor, not the EKF)
         self._odom_at_loss = 0.0
         self._nav_t: int | None = None
+        self.auto_start, self._auto_sent = auto_start, False
+        self.took_off = self.started = False  # operator commands TAKEOFF / START accepted
+        self._cmd_seq = 0
+        bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/drone/navdata", self._on_nav)
         bus.subscribe("/slam/status", self._on_status)
         bus.subscribe("/planner/strategy", self._on_strategy)
@@ -103,6 +122,45 @@ class CommunicationNode:
             self._awaiting, self._nothing = False, self._nothing + 1
             self._next_request_ns = self.bus.clock.now_ns() + int(
                 self.cfg.mission.nothing_wait_s * 1e9)
+
+    # --- operator commands (mission/commands.py) -------------------------------------------
+    def request(self, cmd: OperatorCommand, source: CommandSource, **kw: object) -> None:
+        """Publish an operator command on /ground/command (logged); handled in the callback."""
+        self._cmd_seq += 1
+        header = Header(self._cmd_seq, self.bus.clock.now_ns(), "map")
+        self.bus.publish(GROUND_COMMAND, CommandRequest(cmd, source, **kw).to_event(header))
+
+    @property
+    def phase(self) -> OperatorPhase:
+        return operator_phase(self.sm.state, self.took_off, self.started)
+
+    def _on_command(self, e: Event) -> None:
+        if e.name != REQUEST:
+            return
+        req = CommandRequest.from_event(e)
+        why = req.reason or "not authorised" if not req.authorised else command_verdict(
+            req.command, self.sm.state, self.took_off, self.started)
+        if why is None:
+            self._apply(req.command, self.bus.clock.now_ns())
+        self.bus.publish(GROUND_COMMAND, CommandResult(
+            req.command, why is None, why or "", self.sm.state, self.phase, e.header.seq
+        ).to_event(Header(e.header.seq, self.bus.clock.now_ns(), "map")))
+
+    def _apply(self, cmd: OperatorCommand, now_ns: int) -> None:
+        if cmd is OperatorCommand.TAKEOFF:
+            self.took_off = True
+        elif cmd is OperatorCommand.START:
+            self.started = True
+        elif cmd is OperatorCommand.LAND:
+            self.user_land = True  # the USER_LAND event on the next tick (outcome aborted)
+        else:  # EMERGENCY: stop at once, cut the motors if they may be running, mission over
+            self.user_land = True
+            if self.sm.state is not _S.LANDED:
+                self._fire(_E.USER_LAND, now_ns, emergency=True)
+            self.control.send(CmdVel())  # all zeros, not the PID: no attempt to hold a pose
+            if self.took_off:
+                self.bus.publish("/events", event(self.bus, DRONE_COMMAND,
+                                                  {"action": "emergency"}))
 
     def slam_status(self) -> SlamStatus:
         if self._slam_state == "initialising":
@@ -162,6 +220,10 @@ class CommunicationNode:
     def tick(self, now_ns: int) -> MissionState:
         if self.sm.state is _S.LANDED:
             return self.sm.state
+        if self.auto_start and not self._auto_sent:
+            self._auto_sent = True
+            self.request(OperatorCommand.TAKEOFF, CommandSource.AUTO)
+            self.request(OperatorCommand.START, CommandSource.AUTO)
         self._safety(now_ns)
         handler = {_S.INITIALISING: self._initialising, _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
@@ -203,6 +265,8 @@ class CommunicationNode:
         return self._lost >= self.cfg.mission.lost_frames or (stale and self._airborne_once)
 
     def _initialising(self, now_ns: int) -> None:
+        if not self.took_off:  # on the ground, waiting for the operator's TAKEOFF
+            return
         m = self.cfg.mission
         out = self.autoinit.update(now_ns, self.fusion.predicted(now_ns), self.slam_status())
         for a in out.actions:
@@ -255,7 +319,8 @@ class CommunicationNode:
             return
         if self._nothing >= self.cfg.mission.nothing_retries:
             self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
-        elif not self._awaiting and now_ns >= self._next_request_ns and self._good > 0:
+        elif (self.started and not self._awaiting and now_ns >= self._next_request_ns
+              and self._good > 0):
             self._awaiting = True
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
 

@@ -71,6 +71,8 @@ class DroneNode:
             self.drone.takeoff()
         elif action == "land":
             self.drone.land()
+        elif action == "emergency":  # the operator's Emergency: cut the motors
+            self.drone.emergency()
 
     def blacked_out(self, stamp_ns: int) -> bool:
         f = self.faults

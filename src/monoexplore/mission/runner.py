@@ -34,6 +34,7 @@ from monoexplore.messages import (
     PoseStamped,
     Strategy,
 )
+from monoexplore.mission.commands import CommandSource, OperatorCommand
 from monoexplore.mission.communication import CommunicationNode
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
@@ -54,7 +55,7 @@ _MS = 1_000_000
 class Mission:
     """The nodes on one bus around one drone; ``tick()`` advances one control period."""
 
-    def __init__(self, drone: Drone, config: MissionConfig) -> None:
+    def __init__(self, drone: Drone, config: MissionConfig, auto_start: bool = True) -> None:
         m = config.mission
         self.config, self.drone = config, drone
         self.bus = Bus(drone.clock, mission_registry())
@@ -67,7 +68,7 @@ class Mission:
         self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
                                    m.min_range_m)
-        self.comm = CommunicationNode(self.bus, self.fusion, self.control, config)
+        self.comm = CommunicationNode(self.bus, self.fusion, self.control, config, auto_start)
         self.targets: list[tuple[float, float]] = []
         self.slam_cams: list[tuple[int, np.ndarray, int]] = []
         self.grids: list[tuple[float, OccupancyGrid]] = []
@@ -167,8 +168,8 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
     last_print, next_grid = 0.0, 0.0
     m = mission.config.mission
     while mission.comm.sm.state is not MissionState.LANDED:
-        if stop.requested:
-            mission.comm.user_land = True
+        if stop.requested and not mission.comm.user_land:  # the operator's LAND, from the CLI
+            mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
         mission.tick()
         truth.sample(mission.now_ns, mission.estimated_xyz())
         t = mission.comm.flight_time_s(mission.now_ns)
@@ -194,7 +195,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     naming the field, before take-off). On SIGINT/SIGTERM the drone lands and the report says
     ``aborted``; the function then raises ``KeyboardInterrupt`` (after every file is written).
     """
-    from monoexplore.sim.drone import make_sim_drone
+    from monoexplore.sim.drone import SimConfig, make_sim_drone
     from monoexplore.world import load_room
     from monoexplore.world.room import Room
 
@@ -202,7 +203,8 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     room_obj = room if isinstance(room, Room) else load_room(room)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    drone = make_sim_drone(room_obj, seed=seed)
+    # frames rendered in a worker process, pipelined with the loop (same images as in-process)
+    drone = make_sim_drone(room_obj, seed=seed, config=SimConfig(render_worker=True))
     mission = Mission(drone, cfg)
     truth = TruthLog(drone.truth)
     wall0 = time.perf_counter()

@@ -24,6 +24,13 @@ PLANNER_PATH = TopicSpec(
     description="the planned path to the next target (nearest_frontier), before its "
                 "SENDING_ACTION (same header seq)")
 
+GROUND_COMMAND = TopicSpec(
+    "/ground/command", Event, None, True, None, publisher="station, cli, communication",
+    subscribers=("communication", "station"),
+    description="operator commands (TakeOff/Start/Land/Emergency, accepted or refused) and "
+                "the communication node's answers (mission/commands.py)")
+
 
 def mission_registry() -> TopicRegistry:
-    return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH)
+    return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH,
+                                       GROUND_COMMAND)

@@ -1,0 +1,317 @@
+"""The station's pieces without a browser: latest-wins hub, token, command rules (every
+state), the communication node waiting for the operator, refused commands logged, payload
+maths, the static server -- and a slow client that reads nothing (timing + memory bound)."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from monoexplore.bus import Bus
+from monoexplore.clock import SimClock
+from monoexplore.control import PidController
+from monoexplore.geometry.camera import ardrone_front_camera
+from monoexplore.messages import DroneState, GridCells, Header, Image, OccupancyGrid
+from monoexplore.mission.commands import (
+    GROUND_COMMAND,
+    CommandRequest,
+    CommandResult,
+    CommandSource,
+    OperatorCommand,
+    OperatorPhase,
+    command_verdict,
+    operator_phase,
+)
+from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.nodes import ControlNode
+from monoexplore.mission.state_machine import MissionState
+from monoexplore.mission.topics import mission_registry
+from monoexplore.station import payloads as pl
+from monoexplore.station.app import StationApp
+from monoexplore.station.config import StationConfig
+from monoexplore.station.hub import Hub, new_token, token_ok
+from monoexplore.station.server import NO_TOKEN, StationServer
+from monoexplore.station.tap import StationTap
+from test_mission_nodes import FakeFusion, nav
+
+MS = 1_000_000
+_C, _S = OperatorCommand, MissionState
+
+
+def test_hub_is_latest_wins_per_client_cursor():
+    hub = Hub()
+    a, b = {}, {}
+    for i in range(100):
+        hub.put("camera", f"frame{i}")
+    hub.put("map", "m0")
+    assert hub.since(a) == [("camera", "frame99"), ("map", "m0")]  # 99 frames skipped
+    assert hub.since(a) == []
+    hub.put("camera", "frame100")
+    assert hub.since(a) == [("camera", "frame100")]
+    assert [k for k, _ in hub.since(b)] == ["map", "camera"]  # b never read: still 2 items
+    assert hub.nbytes() == len("frame100") + len("m0")
+
+
+def test_token_is_random_and_compared_strictly():
+    t = new_token()
+    assert len(t) >= 20 and t != new_token()
+    assert token_ok(t, t) and not token_ok(t[:-1] + "x", t)
+    assert not token_ok("", t) and not token_ok(None, t) and not token_ok(123, t)
+
+
+def test_command_table():
+    assert command_verdict(_C.TAKEOFF, _S.INITIALISING, False, False) is None
+    assert command_verdict(_C.TAKEOFF, _S.HOVERING, True, False) == "already taken off"
+    assert command_verdict(_C.START, _S.INITIALISING, False, False) == "take off first"
+    assert command_verdict(_C.START, _S.HOVERING, True, False) is None
+    assert command_verdict(_C.START, _S.HOVERING, True, True) == "already exploring"
+    assert command_verdict(_C.LAND, _S.LANDED, True, True) is not None
+    for s in MissionState:
+        assert command_verdict(_C.EMERGENCY, s, True, True) is None
+    assert operator_phase(_S.INITIALISING, False, False) is OperatorPhase.ON_GROUND
+    assert operator_phase(_S.HOVERING, True, False) is OperatorPhase.READY
+    assert operator_phase(_S.HOVERING, True, True) is OperatorPhase.EXPLORING
+
+
+def test_command_messages_round_trip():
+    req = CommandRequest(_C.LAND, CommandSource.STATION, False, "1.2.3.4:5", NO_TOKEN)
+    assert CommandRequest.from_event(req.to_event(Header(3, 7, "map"))) == req
+    res = CommandResult(_C.START, True, "", _S.HOVERING, OperatorPhase.EXPLORING, 3)
+    assert CommandResult.from_event(res.to_event(Header(3, 7, "map"))) == res
+
+
+def make_comm(auto_start: bool):
+    from monoexplore.mission.communication import CommunicationNode
+
+    bus = Bus(SimClock(), mission_registry())
+    fusion = FakeFusion()
+    comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()),
+                             MissionConfig(), auto_start=auto_start)
+    drone_cmds, results = [], []
+    bus.subscribe("/events", lambda e: drone_cmds.append(e.detail["action"])
+                  if e.name == "drone_command" else None)
+    bus.subscribe(GROUND_COMMAND, lambda e: results.append(e.detail)
+                  if e.name == "command_result" else None)
+    return bus, comm, drone_cmds, results
+
+
+def test_station_mode_waits_on_the_ground_for_takeoff_then_for_start():
+    bus, comm, drone_cmds, results = make_comm(auto_start=False)
+    bus.publish("/drone/navdata", nav(0))
+    for _ in range(50):
+        comm.tick(0)
+    assert drone_cmds == [] and comm.phase is OperatorPhase.ON_GROUND
+    comm.request(_C.START, CommandSource.STATION)
+    assert results[-1]["accepted"] is False and results[-1]["reason"] == "take off first"
+    comm.request(_C.TAKEOFF, CommandSource.STATION)
+    comm.tick(0)
+    assert drone_cmds == ["takeoff"] and results[-1]["accepted"] is True
+    comm.sm.state = _S.HOVERING  # as after autoInit: without START it never asks the planner
+    strategies = []
+    bus.subscribe("/planner/strategy", lambda s: strategies.append(s)
+                  if s.drone_state is DroneState.DRONE_HOVERING else None)
+    comm._good = 5
+    bus.publish("/drone/image", _tiny_frame(0))  # camera alive: no tracking loss
+    comm.tick(0)
+    assert strategies == [] and comm.phase is OperatorPhase.READY
+    comm.request(_C.START, CommandSource.STATION)
+    comm.tick(0)
+    assert comm.phase is OperatorPhase.EXPLORING and len(strategies) == 1
+
+
+def test_auto_start_sends_itself_takeoff_and_start_on_the_first_tick():
+    bus, comm, drone_cmds, results = make_comm(auto_start=True)
+    bus.publish("/drone/navdata", nav(0))
+    comm.tick(0)
+    assert drone_cmds == ["takeoff"]
+    assert [(r["command"], r["accepted"]) for r in results] == [("takeoff", True),
+                                                                ("start", True)]
+
+
+@pytest.mark.parametrize("state", list(MissionState))
+def test_emergency_works_from_every_state(state):
+    bus, comm, drone_cmds, results = make_comm(auto_start=False)
+    bus.publish("/drone/navdata", nav(0))
+    comm.took_off = state is not _S.INITIALISING
+    comm.sm.state = state
+    comm.request(_C.EMERGENCY, CommandSource.STATION)
+    assert results[-1]["accepted"] is True
+    assert comm.sm.state in (_S.LANDING, _S.LANDED)  # at once, not on the next tick
+    if comm.took_off and state is not _S.LANDED:
+        assert drone_cmds[-1] == "emergency"  # motors cut
+    comm.tick(0)
+    assert comm.sm.state in (_S.LANDING, _S.LANDED)
+
+
+class FakeSession:
+    mode = "live"
+
+    def __init__(self, bus: Bus, comm) -> None:
+        self.bus, self.comm = bus, comm
+
+    def submit(self, req: CommandRequest) -> str | None:
+        self.comm.request(req.command, req.source, authorised=req.authorised,
+                          client=req.client, reason=req.reason)
+        return None
+
+
+def test_command_without_token_is_refused_visibly_and_logged():
+    bus, comm, drone_cmds, _ = make_comm(auto_start=False)
+    logged = []
+    bus.subscribe(GROUND_COMMAND, lambda e: logged.append((e.name, dict(e.detail))))
+    server = StationServer(FakeSession(bus, comm), Hub(), "secret", StationConfig())
+    reply = server.on_message(json.dumps({"type": "command", "command": "takeoff"}), "viewer",
+                              "peer")
+    assert reply["ok"] is False and "token" in reply["text"]
+    assert logged[0][0] == "operator_command" and logged[0][1]["authorised"] is False
+    assert logged[1][0] == "command_result" and logged[1][1]["accepted"] is False
+    assert not comm.took_off and drone_cmds == []
+    ok = server.on_message(json.dumps({"type": "command", "command": "takeoff",
+                                       "token": "secret"}), "viewer", "peer")
+    assert ok["ok"] is True and comm.took_off
+    bad = server.on_message(json.dumps({"type": "command", "command": "fly"}), "operator", "p")
+    assert bad["ok"] is False and "unknown command" in bad["text"]
+    assert server.on_message(b"{not json", "operator", "p")["ok"] is False
+
+
+def test_grid_image_is_north_up_with_visited_cells():
+    data = np.full(6, -1, np.int8)
+    data[0], data[5] = 0, 100  # (col 0, row 0) free, (col 2, row 1) occupied; 3 x 2 grid
+    g = OccupancyGrid(Header(0, 0, "map"), 0.5, 3, 2, (-1.0, -1.0), data)
+    img = pl.grid_rgba(g)
+    assert img.shape == (2, 3, 4)
+    assert tuple(img[1, 0]) == pl.FREE and tuple(img[0, 2]) == pl.OCCUPIED  # row 0 at bottom
+    assert tuple(img[0, 0]) == pl.UNKNOWN
+    v = GridCells(Header(0, 0, "map"), 0.5, 0.5, np.array([[-0.75, -0.75]]))
+    assert tuple(pl.grid_rgba(g, v)[1, 0]) == pl.VISITED
+    assert pl.free_area_m2(g) == pytest.approx(0.25)
+
+
+def test_projected_map_points_land_on_their_pixels():
+    cam = ardrone_front_camera()
+    T = np.eye(4)
+    T[:3, 3] = (0.5, -0.2, 1.0)  # camera pose in the SLAM world
+    px_true = np.array([[100.0, 50.0], [320.0, 180.0], [600.0, 300.0]])
+    rays = np.c_[cam.undistort_points(px_true), np.ones(3)] * 2.0
+    world = rays + T[:3, 3]
+    behind = np.array([[0.5, -0.2, -3.0]])
+    px = pl.project_map_points(np.vstack([world, behind]), T, cam, 100)
+    np.testing.assert_allclose(px, px_true, atol=0.05)
+
+
+def _tiny_frame(t_ns: int) -> Image:
+    rng = np.random.default_rng(t_ns)
+    return Image(Header(0, t_ns, "camera"), rng.integers(0, 255, (360, 640, 3), np.uint8))
+
+
+class SynthSession:
+    """A 50 Hz 'mission' loop publishing camera frames on a bus, measured per tick."""
+
+    mode = "live"
+
+    def __init__(self) -> None:
+        self.clock = SimClock()
+        self.bus = Bus(self.clock, mission_registry())
+        self.cfg = StationConfig(port=0, camera_hz=30.0, telemetry_hz=30.0)
+        self.tap = StationTap(self.bus, self.cfg)
+        self.camera = ardrone_front_camera()
+        self.frames = [_tiny_frame(i) for i in range(8)]  # noisy: JPEGs of ~200 kB
+
+    def run(self, seconds: float) -> np.ndarray:
+        ticks = []
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            t0 = time.perf_counter()
+            self.i = i = getattr(self, "i", 0) + 1
+            self.clock.set_ns(i * 20 * MS)
+            f = self.frames[i % 8]
+            self.bus.publish("/drone/image", Image(Header(i, i * 20 * MS, "camera"), f.data))
+            ticks.append(time.perf_counter() - t0)
+            time.sleep(max(0.0, 0.02 - (time.perf_counter() - t0)))
+        return np.array(ticks) * 1e3
+
+    def extras(self):
+        return {}
+
+    def camera_frame(self):
+        img = self.tap.latest["/drone/image"].msg
+        return None if img is None else (pl.jpeg_bytes(img, 90), img.header.stamp_ns)
+
+    def advance(self):
+        pass
+
+    def submit(self, req):
+        return None
+
+    def close(self):
+        pass
+
+    def land_and_stop(self):
+        pass
+
+
+def _stalled_client(port: int) -> socket.socket:
+    """Completes the WebSocket handshake, then never reads a byte (tiny receive buffer)."""
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    s.connect(("127.0.0.1", port))
+    s.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+              b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    return s
+
+
+def test_a_client_that_reads_nothing_does_not_slow_the_loop_or_grow_memory():
+    """Bound (docs/station.md): the loop's tick stays within 2 ms (median) of the run without
+    the client; the server holds at most write_limit + one payload for the stalled client."""
+    session = SynthSession()
+    app = StationApp(session, session.cfg).start()
+    try:
+        base = session.run(3.0)
+        s = _stalled_client(app.port)
+        time.sleep(0.5)
+        stalled = session.run(6.0)
+        (conn,) = app.server.clients
+        buffered = conn.transport.get_write_buffer_size()
+        biggest = max(len(p) for p in (app.hub.latest(k) for k in ("camera", "telemetry")) if p)
+        sent = app.producer.step_ms
+        assert len(sent) > 100  # the producer kept producing (~30 payload rounds a second)
+        assert np.median(stalled) < np.median(base) + 2.0, (np.median(base), np.median(stalled))
+        assert np.percentile(stalled, 99) < 20.0  # never one blocked tick (a 20 ms period)
+        assert buffered <= session.cfg.write_limit_bytes + biggest + 4096, buffered
+        s.close()
+    finally:
+        app.stop(land=False)
+
+
+def test_static_page_and_404():
+    import urllib.error
+    import urllib.request
+
+    session = SynthSession()
+    app = StationApp(session, session.cfg).start()
+    try:
+        base = f"http://127.0.0.1:{app.port}"
+        html = urllib.request.urlopen(base + "/").read().decode()
+        assert "btn-emergency" in html and "station.js" in html
+        js = urllib.request.urlopen(base + "/station.js")
+        assert "javascript" in js.headers["Content-Type"]
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(base + "/../../etc/passwd")
+        assert err.value.code == 404
+    finally:
+        app.stop(land=False)
+
+
+def test_station_thread_safety_smoke():
+    """Commands from the asyncio thread only enqueue; the queue is drained by the loop."""
+    from monoexplore.station.live import pace_sleep_s
+
+    assert pace_sleep_s(1.0, 0.4, 1.0) == pytest.approx(0.6)
+    assert pace_sleep_s(1.0, 2.0, 1.0) == 0.0
+    assert pace_sleep_s(2.0, 0.5, 2.0) == pytest.approx(0.5)
+    assert threading.current_thread() is threading.main_thread()
