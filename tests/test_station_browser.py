@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from monoexplore.bus import read_recording
+from monoexplore.messages import FlightState
 from monoexplore.station.app import StationApp
 from monoexplore.station.config import StationConfig
 from monoexplore.station.live import LiveSession
@@ -95,3 +96,92 @@ def test_takeoff_start_explore_land_in_the_browser(browser, station):
     # the file is finished only on stop; what is already flushed must show the commands
     assert not results or results[0]["command"] == "takeoff"
 
+
+
+# --- Emergency from any state (issue 7 acceptance): one short live session per scenario ------
+@pytest.fixture
+def fresh_station(tmp_path):
+    """A new live session (Emergency ends a mission); allowed to run ahead of wall time."""
+    made = []
+
+    def make():
+        cfg = StationConfig(port=0, realtime_factor=4.0)
+        app = StationApp(LiveSession("airlab", 1, tmp_path, cfg), cfg).start()
+        made.append(app)
+        return app, tmp_path
+
+    yield make
+    for app in made:
+        app.stop(land=True)
+
+
+def open_operator(browser, app):
+    page = browser.new_page()
+    page.goto(app.url)
+    wait_for(page, "document.getElementById('role').textContent.includes('operator')", 20)
+    wait_for(page, "document.getElementById('camera').dataset.stamp > 0", 30)
+    return page
+
+
+def emergency_and_check(page, app, out: Path, airborne: bool) -> None:
+    """Click Emergency; the page shows the stop; the command and its effect are recorded."""
+    page.click("#btn-emergency")
+    wait_for(page, "['landing', 'landed'].includes(document.getElementById('phase')"
+                   ".dataset.phase)", 10)
+    wait_for(page, "document.getElementById('phase').dataset.phase === 'landed'", 30)
+    wait_for(page, "document.getElementById('log').textContent.includes('emergency: accepted')",
+             10)
+    page.close()
+    app.stop(land=True)  # finishes run.mcap
+    cmds = [(rm.log_time_ns, rm.msg.name, rm.msg.detail)
+            for rm in read_recording(out / "run.mcap", ["/ground/command"])]
+    t_cmd = next(t for t, name, d in cmds if name == "operator_command"
+                 and d["command"] == "emergency" and d["source"] == "station" and d["authorised"])
+    assert any(name == "command_result" and d["command"] == "emergency" and d["accepted"]
+               for _, name, d in cmds)
+    actions = [rm.msg.detail.get("action") for rm in read_recording(out / "run.mcap",
+                                                                       ["/events"])
+               if rm.msg.name == "drone_command"]
+    states = [(rm.log_time_ns, rm.msg.state) for rm in read_recording(out / "run.mcap",
+                                                                       ["/drone/navdata"])]
+    after = {s for t, s in states if t >= t_cmd}
+    if airborne:  # motors cut: the firmware's EMERGENCY state, then on the floor
+        assert actions[-1] == "emergency" and FlightState.EMERGENCY in after
+        assert states[-1][1] in (FlightState.LANDED, FlightState.CRASHED)
+    else:  # never took off: the motors were never started
+        assert "takeoff" not in actions and {s for _, s in states} == {FlightState.LANDED}
+
+
+def test_emergency_on_the_ground_before_takeoff(browser, fresh_station):
+    app, out = fresh_station()
+    page = open_operator(browser, app)
+    assert phase(page) == "on_ground"
+    emergency_and_check(page, app, out, airborne=False)
+
+
+def test_emergency_while_initialising_in_the_air(browser, fresh_station):
+    app, out = fresh_station()
+    page = open_operator(browser, app)
+    page.click("#btn-takeoff")
+    wait_for(page, "document.getElementById('phase').dataset.phase === 'initialising'", 10)
+    wait_for(page, "S.tel && S.tel.drone.altimeter_m > 0.5", 60)  # airborne, autoInit running
+    emergency_and_check(page, app, out, airborne=True)
+
+
+def test_emergency_while_exploring_and_the_3d_view_fits(browser, fresh_station):
+    app, out = fresh_station()
+    page = open_operator(browser, app)
+    page.click("#btn-takeoff")
+    wait_for(page, "document.getElementById('phase').dataset.phase === 'ready'", 120)
+    page.click("#btn-start")
+    wait_for(page, "document.getElementById('phase').dataset.phase === 'exploring'", 10)
+    wait_for(page, "S.cloud && S.cloud.points.length > 20 && S.cloud.trajectory.length > 5", 30)
+    inside = page.evaluate("""() => {  // the default orbit shows the points and the path
+        const c = document.getElementById('view3d');
+        const {P} = stationView.projector(c.width, c.height, S.orbit, S.fit);
+        const ok = (p) => { const q = P(p); return q && q[0] >= 0 && q[0] <= c.width
+                                                  && q[1] >= 0 && q[1] <= c.height; };
+        return [S.cloud.trajectory.every(ok),
+                S.cloud.points.filter(ok).length / S.cloud.points.length]; }""")
+    assert inside[0] and inside[1] > 0.9, inside
+    emergency_and_check(page, app, out, airborne=True)

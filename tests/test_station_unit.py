@@ -16,7 +16,16 @@ from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController
 from monoexplore.geometry.camera import ardrone_front_camera
-from monoexplore.messages import DroneState, GridCells, Header, Image, OccupancyGrid
+from monoexplore.messages import (
+    DroneState,
+    Event,
+    FlightState,
+    GridCells,
+    Header,
+    Image,
+    OccupancyGrid,
+    PointCloud,
+)
 from monoexplore.mission.commands import (
     GROUND_COMMAND,
     CommandRequest,
@@ -29,7 +38,7 @@ from monoexplore.mission.commands import (
 )
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.nodes import ControlNode
-from monoexplore.mission.state_machine import MissionState
+from monoexplore.mission.state_machine import LandingReason, MissionState
 from monoexplore.mission.topics import mission_registry
 from monoexplore.station import payloads as pl
 from monoexplore.station.app import StationApp
@@ -115,13 +124,67 @@ def test_station_mode_waits_on_the_ground_for_takeoff_then_for_start():
     strategies = []
     bus.subscribe("/planner/strategy", lambda s: strategies.append(s)
                   if s.drone_state is DroneState.DRONE_HOVERING else None)
-    comm._good = 5
+    comm._good = MissionConfig().mission.regained_frames  # a good map (see the next test)
+    bus.publish("/slam/points", PointCloud(Header(0, 0, "map"), np.ones((5, 3))))
     bus.publish("/drone/image", _tiny_frame(0))  # camera alive: no tracking loss
     comm.tick(0)
     assert strategies == [] and comm.phase is OperatorPhase.READY
     comm.request(_C.START, CommandSource.STATION)
     comm.tick(0)
     assert comm.phase is OperatorPhase.EXPLORING and len(strategies) == 1
+
+
+def _status(t_ns: int, good: bool) -> Event:
+    return Event(Header(0, t_ns, "slam"), "slam_track", {
+        "quality": "good" if good else "poor", "state": "tracking", "map_id": 1, "tracked": 50,
+        "has_pose": True, "events": []})
+
+
+def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map():
+    """Issue 7 gap: a Start given while tracking is poor, or before any metric map, must not
+    end in three 'nothing to explore' answers from the planner's still empty grid. The SLAM
+    is reset at take-off (whatever it saw on the floor is dropped); the first request waits
+    for regained_frames good frames and a cloud; its empty answer does not count."""
+    bus, comm, _cmds, _results = make_comm(auto_start=False)
+    events, asked = [], []
+    bus.subscribe("/events", lambda e: events.append(e.name))
+
+    def planner(s):  # the exploration node with nothing to offer
+        if s.drone_state is DroneState.DRONE_HOVERING:
+            asked.append(bus.clock.now_ns())
+            bus.publish("/events", Event(Header(0, bus.clock.now_ns(), "map"),
+                                         "nothing_to_explore", {"request_seq": s.header.seq}))
+    bus.subscribe("/planner/strategy", planner)
+    m = MissionConfig().mission
+
+    def run(t0_ms: int, t1_ms: int, good: bool) -> None:
+        for t in range(t0_ms * MS, t1_ms * MS, 20 * MS):
+            bus.clock.set_ns(t)
+            bus.publish("/drone/navdata", nav(t))
+            bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2, 3))))
+            bus.publish("/slam/status", _status(t, good))
+            comm.tick(t)
+
+    bus.publish("/drone/navdata", nav(0))
+    comm.request(_C.TAKEOFF, CommandSource.STATION)
+    comm.tick(0)
+    assert events[:2] == ["drone_command", "slam_reset"]  # take off and drop any ground map
+    comm.sm.state = _S.HOVERING  # as after autoInit
+    comm.request(_C.START, CommandSource.STATION)
+    run(20, 2000, good=False)  # poor tracking: no request
+    assert asked == []
+    run(2000, 4000, good=True)  # tracking well, but no metric map yet: still no request
+    assert asked == []
+    bus.publish("/slam/points", PointCloud(Header(0, 4000 * MS, "map"), np.ones((5, 3))))
+    run(4000, 5000, good=False)  # a map, tracking poor again
+    t_bar = 5000 + 20 * (m.regained_frames - 1)
+    run(5000, t_bar, good=True)  # one good frame short of the bar
+    assert asked == []
+    run(t_bar, 30_000, good=True)
+    assert len(asked) == 1 + m.nothing_retries  # the activating answer did not count
+    assert comm.sm.state in (_S.LANDING, _S.LANDED) and comm.sm.reason is LandingReason.COMPLETE
+    gaps_s = np.diff(asked) * 1e-9
+    assert np.all(gaps_s >= m.nothing_wait_s - 1e-9)  # the map had time to grow in between
 
 
 def test_auto_start_sends_itself_takeoff_and_start_on_the_first_tick():
@@ -146,6 +209,28 @@ def test_emergency_works_from_every_state(state):
         assert drone_cmds[-1] == "emergency"  # motors cut
     comm.tick(0)
     assert comm.sm.state in (_S.LANDING, _S.LANDED)
+
+
+@pytest.mark.parametrize("cmd", [_C.EMERGENCY, _C.LAND])
+def test_stop_during_take_off_waits_for_touchdown(cmd):
+    """Found by the browser test: Emergency (or Land) while navdata still says TAKING_OFF
+    (1 m up, not yet 'airborne' for autoInit) must not declare LANDED at once -- the live
+    loop stops simulating at LANDED, which left the drone frozen in the air."""
+    bus, comm, drone_cmds, _ = make_comm(auto_start=False)
+    bus.publish("/drone/navdata", nav(0, state=FlightState.LANDED))
+    comm.request(_C.TAKEOFF, CommandSource.STATION)
+    comm.tick(0)
+    bus.publish("/drone/navdata", nav(10 * MS, state=FlightState.TAKING_OFF))
+    comm.request(cmd, CommandSource.STATION)
+    for k in range(2, 20):
+        bus.clock.set_ns(k * 10 * MS)
+        bus.publish("/drone/navdata", nav(k * 10 * MS, state=FlightState.EMERGENCY))
+        comm.tick(k * 10 * MS)
+    assert comm.sm.state is _S.LANDING  # falling / landing: not yet on the floor
+    assert drone_cmds[-1] == ("emergency" if cmd is _C.EMERGENCY else "land")
+    bus.publish("/drone/navdata", nav(200 * MS, state=FlightState.LANDED))
+    comm.tick(200 * MS)
+    assert comm.sm.state is _S.LANDED
 
 
 class FakeSession:
@@ -315,3 +400,48 @@ def test_station_thread_safety_smoke():
     assert pace_sleep_s(1.0, 2.0, 1.0) == 0.0
     assert pace_sleep_s(2.0, 0.5, 2.0) == pytest.approx(0.5)
     assert threading.current_thread() is threading.main_thread()
+
+
+def test_replay_shows_the_recorded_probe_and_the_overlay_at_the_ekf_pose(tmp_path):
+    """Gap 4: keyframes/scale (the live probe, written by the station into its recording on
+    /station/probe) and the camera overlay (map-frame points at the recorded EKF pose) come
+    back in a replay; the mission's own bus is unchanged (no /station/probe topic on it)."""
+    from monoexplore.bus import McapRecorder
+    from monoexplore.geometry.transforms import R_BODY_CAM, make_T, rpy_to_matrix, rpy_to_quat
+    from monoexplore.messages import PoseStamped
+    from monoexplore.station.producer import Producer
+    from monoexplore.station.replay import ReplaySession
+    from monoexplore.station.topics import PROBE, PROBE_EVENT, RecordingView, has_topic
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    cam = ardrone_front_camera()
+    pos, yaw = np.array([1.0, 2.0, 1.1]), 0.4
+    T_map_cam = make_T(rpy_to_matrix(0.0, 0.0, yaw) @ R_BODY_CAM, pos)
+    px_true = np.array([[100.0, 50.0], [320.0, 180.0], [600.0, 300.0]])
+    rays = np.c_[cam.undistort_points(px_true), np.ones(3)] * 2.5
+    pts_map = rays @ T_map_cam[:3, :3].T + pos
+    rec = McapRecorder(tmp_path / "run.mcap", RecordingView(bus))  # type: ignore[arg-type]
+    rec.start()
+    for k, t_ms in enumerate((100, 600)):
+        t = t_ms * MS
+        clock.set_ns(t)
+        bus.publish("/slam/points", PointCloud(Header(k, t, "map"), pts_map))
+        bus.publish("/ekf/pose", PoseStamped(Header(k, t, "map"), tuple(pos),
+                                             rpy_to_quat(0.0, 0.0, yaw)))
+        bus.publish("/drone/image", Image(Header(k, t, "camera"),
+                                          np.full((360, 640, 3), 90, np.uint8)))
+        rec.record(PROBE, Event(Header(k, t, "map"), PROBE_EVENT, {
+            "keyframes": 7 + k, "scale": 1.25, "scale_accuracy": 0.8}), t)
+    rec.close()
+    assert not has_topic(bus.registry, PROBE)
+    session = ReplaySession(tmp_path / "run.mcap", StationConfig())
+    session.seek(0.6)
+    assert session.extras()["probe"]["keyframes"] == 8
+    hub = Hub()
+    producer = Producer(session, hub, StationConfig())
+    assert producer.telemetry(session.tap)["probe"]["scale"] == 1.25
+    producer.step(now=0.0)
+    cam_msg = json.loads(hub.latest("camera"))
+    assert cam_msg["features_at"] == "EKF pose"
+    np.testing.assert_allclose(cam_msg["features"], px_true, atol=0.1)  # JSON: 0.1 px rounding

@@ -94,6 +94,8 @@ class CommunicationNode:
         self.auto_start, self._auto_sent = auto_start, False
         self.took_off = self.started = False  # operator commands TAKEOFF / START accepted
         self._cmd_seq = 0
+        self.points: Latest = bus.subscribe_latest("/slam/points")  # the metric map (gate)
+        self._planner_active = False  # the exploration node answered once (see _may_request)
         bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/drone/navdata", self._on_nav)
         bus.subscribe("/slam/status", self._on_status)
@@ -115,11 +117,14 @@ class CommunicationNode:
 
     def _on_strategy(self, s: Strategy) -> None:
         if s.drone_state is DroneState.SENDING_ACTION and self._awaiting:
-            self._answer, self._awaiting = s, False
+            self._answer, self._awaiting, self._planner_active = s, False, True
 
     def _on_event(self, e: Event) -> None:
         if e.name == NOTHING_TO_EXPLORE and self._awaiting:
-            self._awaiting, self._nothing = False, self._nothing + 1
+            # the first answer comes from a planner that had integrated no view yet (the
+            # exploration node starts on the first request): it does not count to landing
+            self._awaiting, self._nothing = False, self._nothing + int(self._planner_active)
+            self._planner_active = True
             self._next_request_ns = self.bus.clock.now_ns() + int(
                 self.cfg.mission.nothing_wait_s * 1e9)
 
@@ -147,6 +152,8 @@ class CommunicationNode:
         ).to_event(Header(e.header.seq, self.bus.clock.now_ns(), "map")))
 
     def _apply(self, cmd: OperatorCommand, now_ns: int) -> None:
+        if cmd in (OperatorCommand.LAND, OperatorCommand.EMERGENCY) and self._left_floor():
+            self._airborne_once = True  # e.g. still TAKING_OFF: LANDED only after touchdown
         if cmd is OperatorCommand.TAKEOFF:
             self.took_off = True
         elif cmd is OperatorCommand.START:
@@ -161,6 +168,24 @@ class CommunicationNode:
             if self.took_off:
                 self.bus.publish("/events", event(self.bus, DRONE_COMMAND,
                                                   {"action": "emergency"}))
+
+    def _may_request(self, now_ns: int) -> bool:
+        """Ask the planner for a task only after START (operator or auto), while tracking. The
+        first request activates the exploration node (it integrates views from then on), so it
+        waits for a good map: ``regained_frames`` good frames in a row and a metric cloud.
+        Otherwise a START given after a long hover, while tracking is poor, could end in
+        ``nothing_retries`` answers from an empty grid and an immediate "complete" landing."""
+        if not self.started or self._awaiting or now_ns < self._next_request_ns:
+            return False
+        if self._planner_active:
+            return self._good > 0
+        cloud = self.points.msg
+        return (self._good >= self.cfg.mission.regained_frames and cloud is not None
+                and len(cloud.points) > 0)
+
+    def _left_floor(self) -> bool:
+        nav = self.nav.msg
+        return self.took_off and nav is not None and nav.state not in _ON_GROUND
 
     def slam_status(self) -> SlamStatus:
         if self._slam_state == "initialising":
@@ -319,8 +344,7 @@ class CommunicationNode:
             return
         if self._nothing >= self.cfg.mission.nothing_retries:
             self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
-        elif (self.started and not self._awaiting and now_ns >= self._next_request_ns
-              and self._good > 0):
+        elif self._may_request(now_ns):
             self._awaiting = True
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
 

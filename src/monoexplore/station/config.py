@@ -24,11 +24,13 @@ class StationConfig:
     send_period_s: float = 0.05  # each client's sender looks for newer payloads this often
     write_limit_bytes: int = 65536  # websockets' send-buffer high-water mark per client
     realtime_factor: float = 1.0  # live: simulated seconds per wall second, at most
-    probe_period_s: float = 0.5  # live: mission-thread snapshot of non-bus figures
+    probe_period_s: float = 0.5  # live: mission-thread snapshot of non-bus figures (recorded)
+    feature_pose_age_s: float = 0.1  # replay overlay: EKF pose at most this far from the frame
 
     def __post_init__(self) -> None:
         for name in ("telemetry_hz", "camera_hz", "map_hz", "cloud_hz", "trajectory_spacing_s",
-                     "send_period_s", "realtime_factor", "probe_period_s"):
+                     "send_period_s", "realtime_factor", "probe_period_s",
+                     "feature_pose_age_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"station.{name} must be a positive number, got {v!r}")

@@ -5,7 +5,6 @@ published on ``/ground/command`` by the mission thread itself, between two ticks
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import logging
 import queue
@@ -20,7 +19,7 @@ import yaml
 
 from monoexplore.bus import McapRecorder
 from monoexplore.errors import MonoexploreError
-from monoexplore.messages import CmdVel
+from monoexplore.messages import CmdVel, Event, Header
 from monoexplore.mission.commands import CommandRequest, CommandSource, OperatorCommand
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.runner import Mission
@@ -28,6 +27,7 @@ from monoexplore.mission.state_machine import MissionState
 from monoexplore.station import payloads as pl
 from monoexplore.station.config import StationConfig
 from monoexplore.station.tap import StationTap
+from monoexplore.station.topics import PROBE, PROBE_EVENT, RecordingView
 
 log = logging.getLogger(__name__)
 _MS = 1_000_000
@@ -66,7 +66,7 @@ class LiveSession:
         self.failure: str | None = None
         self._probe: dict[str, Any] = {}
         self._probe_ns = -(10**18)
-        self._sent_stamp = -1
+        self._probe_seq = 0
 
     # --- commands (any thread; never blocks) ------------------------------------------------
     def submit(self, req: CommandRequest) -> str | None:
@@ -101,8 +101,8 @@ class LiveSession:
         self.bus = self.mission.bus
         self.tap = StationTap(self.bus, self.cfg)
         self.camera = self.drone.camera
-        self._rec = McapRecorder(self.recording, self.bus, self.mcfg.recorder,
-                                 metadata=self._meta)
+        self._rec = McapRecorder(self.recording, RecordingView(self.bus),  # type: ignore[arg-type]
+                                 self.mcfg.recorder, metadata=self._meta)
         self._rec.start()
         info = yaml.safe_dump(self.drone.camera.to_camera_info(), sort_keys=False)
         self._rec.add_attachment("camera_info.yaml", info.encode(), "application/yaml", 0)
@@ -168,6 +168,15 @@ class LiveSession:
             "tick_ms_p50": round(float(np.median(ticks)), 2),
             "tick_ms_max": round(float(ticks.max()), 2),
             "tracking_losses": m.comm.tracking_losses, "recoveries": m.comm.recoveries}
+        self._record_probe(now)
+
+    def _record_probe(self, now_ns: int) -> None:
+        """The probe into the recording (``/station/probe``): replay shows these panels too."""
+        if self._rec is None:
+            return
+        self._probe_seq += 1
+        self._rec.record(PROBE, Event(Header(self._probe_seq, now_ns, "map"), PROBE_EVENT,
+                                      dict(self._probe)), now_ns)
 
     def extras(self) -> dict[str, Any]:
         return {"probe": self._probe, "failure": self.failure, "recording": str(self.recording)}
@@ -202,7 +211,3 @@ class LiveSession:
             self._rec.close()
             self._rec = None
 
-
-
-def b64(data: bytes) -> str:
-    return base64.b64encode(data).decode("ascii")

@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 
 from monoexplore.geometry.camera import CameraModel
-from monoexplore.messages import GridCells, Image, OccupancyGrid
+from monoexplore.geometry.transforms import R_BODY_CAM, make_T, quat_to_matrix
+from monoexplore.messages import GridCells, Image, OccupancyGrid, PoseStamped
 
 #: RGBA colours of the 2-D map (unknown / free / occupied / visited)
 UNKNOWN, FREE, OCCUPIED, VISITED = (60, 64, 72, 255), (236, 240, 244, 255), (20, 20, 24, 255), (
@@ -82,6 +83,12 @@ def project_map_points(points_world: np.ndarray, T_world_cam: np.ndarray, camera
         px[:, 1] < camera.height)
     px = px[inside]
     return px[:: max(1, math.ceil(len(px) / max_n))]
+
+
+def camera_T_from_body_pose(pose: PoseStamped) -> np.ndarray:
+    """``T_map_cam`` of the front camera for a body pose in the map frame (camera at the
+    body origin, optical axes ``R_BODY_CAM``)."""
+    return make_T(quat_to_matrix(pose.orientation) @ R_BODY_CAM, np.asarray(pose.position))
 
 
 def subsample(points: np.ndarray, max_n: int) -> np.ndarray:

@@ -123,15 +123,28 @@ class Producer:
             return
         jpeg, stamp = frame
         self._sent["camera"] = stamp
-        feats = np.zeros((0, 2))
-        sp, sm = tap.latest["/slam/pose"].msg, tap.latest["/slam/map"].msg
-        if sp is not None and sm is not None and sp.header.stamp_ns == stamp:
-            feats = pl.project_map_points(sm.points, T_from_pose(sp), self.session.camera,
-                                          self.cfg.max_features)
+        feats, source = self._features(tap, stamp)
         self._put("camera", {"stamp_ns": stamp, "w": self.session.camera.width,
                              "h": self.session.camera.height,
                              "jpeg": base64.b64encode(jpeg).decode("ascii"),
-                             "features": pl.rounded(feats, 1)})
+                             "features": pl.rounded(feats, 1), "features_at": source})
+
+    def _features(self, tap: StationTap, stamp: int) -> tuple[np.ndarray, str]:
+        """Map points drawn on the frame: the SLAM map at the tracked pose of this frame
+        (live), else -- a replay: ``/slam/map`` is not recorded -- the metric map-frame
+        points at the recorded EKF pose nearest the frame's capture stamp (at most
+        ``feature_pose_age_s`` away; the frame arrives ~0.1 s after its capture)."""
+        lt, cam, n = tap.latest, self.session.camera, self.cfg.max_features
+        sp, sm = lt["/slam/pose"].msg, lt["/slam/map"].msg
+        if sp is not None and sm is not None and sp.header.stamp_ns == stamp:
+            return pl.project_map_points(sm.points, T_from_pose(sp), cam, n), "tracked pose"
+        pts, poses = lt["/slam/points"].msg, list(tap.recent_poses)
+        pose = min(poses, key=lambda q: abs(q.header.stamp_ns - stamp)) if poses else None
+        if sm is None and pts is not None and pose is not None and abs(
+                pose.header.stamp_ns - stamp) <= self.cfg.feature_pose_age_s * 1e9:
+            return pl.project_map_points(pts.points, pl.camera_T_from_body_pose(pose), cam,
+                                         n), "EKF pose"
+        return np.zeros((0, 2)), ""
 
     def _map(self, tap: StationTap) -> None:
         lt = tap.latest

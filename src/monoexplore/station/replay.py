@@ -22,6 +22,7 @@ from monoexplore.mission.topics import mission_registry
 from monoexplore.station import payloads as pl
 from monoexplore.station.config import StationConfig
 from monoexplore.station.tap import StationTap
+from monoexplore.station.topics import PROBE, with_station_topics
 
 _SKIP = {"/cmd_vel"}
 _DECIMATE_NS = {"/drone/navdata": 50_000_000, "/drone/altimeter": 100_000_000}
@@ -68,7 +69,7 @@ class ReplaySession:
 
     def _rebuild(self) -> None:
         self.clock = SimClock()
-        self.bus = Bus(self.clock, mission_registry())
+        self.bus = Bus(self.clock, with_station_topics(mission_registry()))
         self.tap = StationTap(self.bus, self.cfg)
         self._next = 0
 
@@ -114,7 +115,10 @@ class ReplaySession:
         return "replay: there is no drone to command"
 
     def extras(self) -> dict[str, Any]:
-        return {"replay": {"t_s": round((self.t_ns - self.t0_ns) * 1e-9, 2),
+        """The replay clock, and the live session's recorded probe (``/station/probe``)."""
+        probe = self.tap.latest[PROBE].msg
+        return {"probe": {} if probe is None else dict(probe.detail),
+                "replay": {"t_s": round((self.t_ns - self.t0_ns) * 1e-9, 2),
                            "duration_s": round(self.duration_s, 2), "playing": self.playing,
                            "speed": self.speed, "file": self.path.name}}
 

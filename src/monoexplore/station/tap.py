@@ -20,6 +20,7 @@ from monoexplore.mission.commands import (
 )
 from monoexplore.mission.state_machine import MissionState
 from monoexplore.station.config import StationConfig
+from monoexplore.station.topics import PROBE, has_topic
 
 LATEST_TOPICS = ("/drone/navdata", "/drone/altimeter", "/drone/image", "/ekf/pose", "/ekf/path",
                  "/slam/status", "/slam/pose", "/slam/map", "/slam/points", "/map/occupancy",
@@ -31,7 +32,9 @@ RATE_TOPICS = ("/drone/navdata", "/drone/image", "/drone/altimeter", "/ekf/pose"
 class StationTap:
     def __init__(self, bus: Bus, config: StationConfig) -> None:
         self.bus, self.cfg = bus, config
-        self.latest: dict[str, Latest] = {t: bus.subscribe_latest(t) for t in LATEST_TOPICS}
+        probe = (PROBE,) if has_topic(bus.registry, PROBE) else ()  # replay: recorded probe
+        topics = LATEST_TOPICS + probe
+        self.latest: dict[str, Latest] = {t: bus.subscribe_latest(t) for t in topics}
         self.state = MissionState.INITIALISING
         self.took_off = self.started = False
         self.log: deque[dict] = deque(maxlen=40)
@@ -40,6 +43,7 @@ class StationTap:
         self.trajectory: deque[tuple[float, float, float]] = deque(
             maxlen=config.max_trajectory_points)
         self._traj_ns = -(10**18)
+        self.recent_poses: deque[PoseStamped] = deque(maxlen=64)  # ~2 s: the pose of a frame
         bus.subscribe("/mission/state", self._on_state)
         bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/planner/strategy", self._on_strategy)
@@ -83,6 +87,7 @@ class StationTap:
             self.not_explorable.append((float(e.detail["x"]), float(e.detail["y"])))
 
     def _on_pose(self, p: PoseStamped) -> None:
+        self.recent_poses.append(p)
         t = p.header.stamp_ns
         if t - self._traj_ns >= self.cfg.trajectory_spacing_s * 1e9:
             self._traj_ns = t

@@ -3,7 +3,7 @@
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get("token") || "";
 const S = { role: "viewer", mode: "live", tel: null, map: null, cloud: null,
-            orbit: { yaw: -0.6, pitch: 0.85, dist: 8, drag: null } };
+            orbit: { yaw: -0.6, pitch: 0.85, zoom: 1, drag: null }, fit: null };
 let ws = null;
 
 function connect() {
@@ -33,7 +33,7 @@ const HANDLERS = {
   log(m) { renderLog(m.entries); },
   camera(m) { renderCamera(m); },
   map(m) { S.map = m; renderMap(); },
-  cloud(m) { S.cloud = m; render3d(); },
+  cloud(m) { S.cloud = m; S.fit = fitView(m.points, m.trajectory); render3d(); },
 };
 
 function renderTelemetry(t) {
@@ -89,7 +89,7 @@ function renderCamera(m) {
     g.strokeStyle = "#39ff88"; g.lineWidth = 1.5;
     for (const [u, v] of m.features) { g.beginPath(); g.arc(u * sx, v * sy, 3, 0, 2 * Math.PI); g.stroke(); }
     c.dataset.stamp = m.stamp_ns;
-    setText("camera-info", `${m.features.length} map points in view · t = ${(m.stamp_ns / 1e9).toFixed(2)} s`);
+    setText("camera-info", `${m.features.length} map points in view${m.features_at ? " (at the " + m.features_at + ")" : ""} · t = ${(m.stamp_ns / 1e9).toFixed(2)} s`);
   };
   camImg.src = "data:image/jpeg;base64," + m.jpeg;
 }
@@ -141,29 +141,51 @@ function drone(g, u, v, yaw, r) {
 }
 
 // --- 3-D view: a small perspective projection with orbit (drag) and zoom (wheel) ----------
+// The view centres on, and zooms to fit, the map points AND the trajectory (points: their 2-98 %
+// range per axis, so that a few far outliers do not shrink the map); the wheel scales that fit.
+function quantile(sorted, q) { return sorted[Math.min(sorted.length - 1, Math.max(0, Math.round(q * (sorted.length - 1))))]; }
+function fitView(pts, tr) {
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  const grow = (p) => { for (let k = 0; k < 3; k++) { if (p[k] === null) return; } for (let k = 0; k < 3; k++) { lo[k] = Math.min(lo[k], p[k]); hi[k] = Math.max(hi[k], p[k]); } };
+  if (pts.length) for (let k = 0; k < 3; k++) {
+    const v = pts.map((p) => p[k]).filter((x) => x !== null).sort((a, b) => a - b);
+    if (v.length) { lo[k] = quantile(v, pts.length > 50 ? 0.02 : 0); hi[k] = quantile(v, pts.length > 50 ? 0.98 : 1); }
+  }
+  for (const p of tr) grow(p);
+  if (!(lo[0] <= hi[0])) return { c: [0, 0, 1], r: 3 };
+  const c = [0, 1, 2].map((k) => (lo[k] + hi[k]) / 2);
+  const r = Math.max(1.0, 0.5 * Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]));
+  return { c, r };
+}
+function projector(w, h, o, fit) { // world (map frame, z up) -> pixels, camera orbiting fit.c
+  const f = 1.1 * w, tanHalf = Math.min(w / 2, h / 2) / f;
+  const dist = o.zoom * 1.15 * fit.r / Math.sin(Math.atan(tanHalf));  // the sphere fits the canvas
+  const cyw = Math.cos(o.yaw), syw = Math.sin(o.yaw), cp = Math.cos(o.pitch), sp = Math.sin(o.pitch);
+  const [cx, cy, cz] = fit.c;
+  const P = (p) => {
+    const x = p[0] - cx, y = p[1] - cy, z = p[2] - cz;
+    const xr = cyw * x + syw * y, yr = -syw * x + cyw * y;  // yaw about z
+    const depth = dist + (cp * yr + sp * z), up = -sp * yr + cp * z;
+    return depth > 0.1 ? [w / 2 + f * xr / depth, h / 2 - f * up / depth, depth] : null;
+  };
+  return { P, dist };
+}
 function render3d() {
   const c = $("view3d"), g = c.getContext("2d"), m = S.cloud;
   g.fillStyle = "#0e1014"; g.fillRect(0, 0, c.width, c.height);
   if (!m) return;
   const o = S.orbit, pts = m.points, tr = m.trajectory;
-  let cx = 0, cy = 0, n = 0; for (const p of pts.length ? pts : tr) { cx += p[0]; cy += p[1]; n++; }
-  if (n) { cx /= n; cy /= n; }
-  const cyw = Math.cos(o.yaw), syw = Math.sin(o.yaw), cp = Math.cos(o.pitch), sp = Math.sin(o.pitch);
-  const f = 1.1 * c.width;
-  const P = (p) => { // world (x east-ish, y, z up) -> camera looking at (cx, cy, 1) from the orbit
-    const x = p[0] - cx, y = p[1] - cy, z = p[2] - 1.0;
-    const xr = cyw * x + syw * y, yr = -syw * x + cyw * y;  // yaw about z
-    const depth = o.dist + (cp * yr + sp * z), up = -sp * yr + cp * z;
-    return depth > 0.1 ? [c.width / 2 + f * xr / depth, c.height / 2 - f * up / depth, depth] : null;
-  };
-  g.strokeStyle = "rgba(255,255,255,0.08)"; g.lineWidth = 1;  // floor grid at z = 0
-  for (let k = -6; k <= 6; k++) { line3(g, P, [cx + k, cy - 6, 0], [cx + k, cy + 6, 0]); line3(g, P, [cx - 6, cy + k, 0], [cx + 6, cy + k, 0]); }
+  const fit = S.fit || fitView(pts, tr), { P, dist } = projector(c.width, c.height, o, fit);
+  const [cx, cy] = fit.c, n = Math.ceil(fit.r) + 1;
+  g.strokeStyle = "rgba(255,255,255,0.08)"; g.lineWidth = 1;  // 1 m floor grid at z = 0
+  const gx = Math.round(cx), gy = Math.round(cy);
+  for (let k = -n; k <= n; k++) { line3(g, P, [gx + k, gy - n, 0], [gx + k, gy + n, 0]); line3(g, P, [gx - n, gy + k, 0], [gx + n, gy + k, 0]); }
   for (const p of pts) { const q = P(p); if (!q) continue;
     const h = Math.max(0, Math.min(1, p[2] / 2.5)); g.fillStyle = `hsl(${200 - 160 * h},80%,60%)`;
-    const s = Math.max(1, 3.5 * o.dist / q[2] / 3); g.fillRect(q[0] - s / 2, q[1] - s / 2, s, s); }
+    const s = Math.max(1, Math.min(4, 2.5 * dist / q[2])); g.fillRect(q[0] - s / 2, q[1] - s / 2, s, s); }
   if (tr.length > 1) { g.strokeStyle = "#ffb300"; g.lineWidth = 2; g.beginPath(); let pen = false;
-    for (const p of tr) { const q = P(p); if (!q) { pen = false; continue; } pen ? g.lineTo(q[0], q[1]) : g.moveTo(q[0], q[1]); pen = true; } g.stroke();
-    const q = P(tr[tr.length - 1]); if (q) { g.fillStyle = "#29b6f6"; g.beginPath(); g.arc(q[0], q[1], 5, 0, 2 * Math.PI); g.fill(); } }
+    for (const p of tr) { const q = P(p); if (!q) { pen = false; continue; } pen ? g.lineTo(q[0], q[1]) : g.moveTo(q[0], q[1]); pen = true; } g.stroke(); }
+  if (tr.length) { const q = P(tr[tr.length - 1]); if (q) { g.fillStyle = "#29b6f6"; g.beginPath(); g.arc(q[0], q[1], 5, 0, 2 * Math.PI); g.fill(); } }
   setText("cloud-info", `${pts.length} map points (metric map frame) · ${tr.length} trajectory points`);
 }
 function line3(g, P, a, b) { const p = P(a), q = P(b); if (!p || !q) return; g.beginPath(); g.moveTo(p[0], p[1]); g.lineTo(q[0], q[1]); g.stroke(); }
@@ -174,8 +196,9 @@ function line3(g, P, a, b) { const p = P(a), q = P(b); if (!p || !q) return; g.b
   window.addEventListener("mousemove", (e) => { if (!o.drag) return;
     o.yaw += (e.clientX - o.drag[0]) * 0.01; o.pitch = Math.max(-0.2, Math.min(1.5, o.pitch + (e.clientY - o.drag[1]) * 0.01));
     o.drag = [e.clientX, e.clientY]; render3d(); });
-  c.addEventListener("wheel", (e) => { e.preventDefault(); o.dist = Math.max(1.5, Math.min(40, o.dist * Math.exp(e.deltaY * 0.001))); render3d(); }, { passive: false });
+  c.addEventListener("wheel", (e) => { e.preventDefault(); o.zoom = Math.max(0.15, Math.min(6, o.zoom * Math.exp(e.deltaY * 0.001))); render3d(); }, { passive: false });
 })();
+window.stationView = { fitView, projector };  // for the browser tests
 
 // --- commands and replay controls -------------------------------------------------------
 for (const b of document.querySelectorAll("button[data-cmd]")) {
