@@ -243,3 +243,54 @@ def test_control_climbs_when_the_altimeter_says_it_skims_a_surface():
     bus.publish("/drone/navdata", nav(2, state=FlightState.LANDING))  # landing: no override
     ctl.tick(2)
     assert ctl.low_climbs == 1
+
+
+class _LaggingSlam:
+    """A SLAM stand-in whose mapper backlog the test scripts; records waits."""
+
+    def __init__(self) -> None:
+        self.backlog, self.waits = 0, 0
+
+    @property
+    def mapping_backlog(self) -> int:
+        return self.backlog
+
+    def wait_for_mapper(self, timeout_s: float = 30.0) -> None:
+        self.waits += 1
+        self.backlog = 0
+
+
+def test_slam_node_waits_for_a_mapper_lagging_beyond_the_bound():
+    from monoexplore.mission.nodes import SlamNode
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    slam = _LaggingSlam()
+    node = SlamNode(bus, slam, 1000 * MS, max_mapping_lag_ns=500 * MS)  # type: ignore[arg-type]
+    t = 0
+
+    def frame(backlog: int) -> None:
+        nonlocal t
+        slam.backlog = backlog
+        t += 33 * MS
+        clock.set_ns(t)
+        node._bound_mapping_lag()
+
+    for _ in range(10):  # a backlog that clears within the bound: never waits
+        frame(1)
+        frame(1)
+        frame(0)
+    assert slam.waits == 0
+    for _ in range(15):  # 15 frames = 495 ms of backlog: still within the bound
+        frame(2)
+    assert slam.waits == 0
+    frame(2)
+    frame(2)  # now beyond 500 ms since the backlog appeared
+    assert slam.waits == 1 and node.mapper_waits == 1
+    unbounded = SlamNode(Bus(clock, mission_registry()), slam, 1000 * MS)  # type: ignore[arg-type]
+    slam.backlog = 5
+    for _ in range(100):
+        t += 33 * MS
+        clock.set_ns(t)
+        unbounded._bound_mapping_lag()
+    assert slam.waits == 1  # no bound configured: never waits

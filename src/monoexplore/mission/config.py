@@ -47,6 +47,11 @@ class MissionParams:
     ekf_pose_period_ms: int = 33  # /ekf/pose at ~30 Hz (tum_ardrone publishes 30 Hz)
     view_period_ms: int = 200  # free-space ray casting from the pose at 5 Hz
     cloud_period_ms: int = 1000  # map points to the planner at most once a second
+    # (ours) the threaded mapper may lag the simulated clock by at most this much: a keyframe
+    # still waiting after it makes the SLAM node wait for the mapper. On hardware the clock
+    # never waits, so a mapper that keeps up in real time has this much slack; in lockstep
+    # it stops a loaded machine (or a faster-than-real-time loop) from starving the mapper.
+    max_mapping_lag_ms: int = 500
     battery_reserve_pct: float = 20.0  # land at this battery level (outcome "battery")
     max_flight_time_s: float | None = None  # land after this (outcome "time_limit")
     min_range_m: float = 0.45  # altimeter below this in flight: climb (never skim a desk top)
@@ -72,10 +77,10 @@ class MissionParams:
 
     def __post_init__(self) -> None:
         for name in ("min_range_m", "control_period_ms", "ekf_pose_period_ms", "view_period_ms",
-                     "cloud_period_ms", "step_m", "yaw_step_deg", "pass_dist_m",
-                     "pass_yaw_deg", "task_timeout_s", "image_stale_s", "recovery_timeout_s",
-                     "recovery_spacing_m", "max_blind_travel_m", "recovery_wait_s",
-                     "nothing_wait_s",
+                     "cloud_period_ms", "max_mapping_lag_ms", "step_m", "yaw_step_deg",
+                     "pass_dist_m", "pass_yaw_deg", "task_timeout_s", "image_stale_s",
+                     "recovery_timeout_s", "recovery_spacing_m", "max_blind_travel_m",
+                     "recovery_wait_s", "nothing_wait_s",
                      "navdata_land_after_s", "landing_timeout_s", "init_timeout_s"):
             _check_positive(name, getattr(self, name))
         if not 0.0 <= self.battery_reserve_pct < 100.0:

@@ -102,9 +102,13 @@ def T_from_pose(p: PoseStamped) -> np.ndarray:
 class SlamNode:
     """PTAM on /drone/image: the pose (SLAM frame) and a status per frame, the map on change."""
 
-    def __init__(self, bus: Bus, slam: Slam, cloud_period_ns: int) -> None:
+    def __init__(self, bus: Bus, slam: Slam, cloud_period_ns: int,
+                 max_mapping_lag_ns: int | None = None) -> None:
         self.bus, self.slam, self.period = bus, slam, cloud_period_ns
+        self.max_lag_ns = max_mapping_lag_ns
         self.track_ms: list[float] = []
+        self.mapper_waits, self.mapper_wait_s = 0, 0.0
+        self._backlog_since: int | None = None
         self.last: TrackResult | None = None
         self._map_version, self._map_sent_ns, self._seq = -1, -(10**18), 0
         bus.subscribe("/drone/image", self._on_image)
@@ -115,7 +119,24 @@ class SlamNode:
             self.slam.reset()
             self._map_version = -1
 
+    def _bound_mapping_lag(self) -> None:
+        """Wait for the mapper if a keyframe has waited longer than the lag bound (sim time)."""
+        if self.max_lag_ns is None:
+            return
+        now = self.bus.clock.now_ns()
+        if self.slam.mapping_backlog == 0:
+            self._backlog_since = None
+        elif self._backlog_since is None:
+            self._backlog_since = now
+        elif now - self._backlog_since > self.max_lag_ns:
+            t0 = time.perf_counter()
+            self.slam.wait_for_mapper()
+            self.mapper_waits += 1
+            self.mapper_wait_s += time.perf_counter() - t0
+            self._backlog_since = None
+
     def _on_image(self, img: Image) -> None:
+        self._bound_mapping_lag()
         t0 = time.perf_counter()
         r = self.slam.process(img)
         self.track_ms.append((time.perf_counter() - t0) * 1e3)

@@ -61,7 +61,8 @@ class Mission:
         self.bus = Bus(drone.clock, mission_registry())
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
         self.drone_node = DroneNode(self.bus, drone, config.faults)
-        self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS)
+        self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
+                                  m.max_mapping_lag_ms * _MS)
         est = StateEstimator(config.fusion)
         self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS)
         self.planner = Planner(config.explore)
@@ -184,6 +185,9 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
             mission.comm.user_land = True
     if progress:
         _progress(mission, wall0, end="\n")
+        sn = mission.slam_node
+        sys.stderr.write(f"SLAM: {len(sn.track_ms)} frames tracked; the loop waited for the "
+                         f"mapper {sn.mapper_waits} times ({sn.mapper_wait_s:.1f} s wall)\n")
 
 
 def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynamic",

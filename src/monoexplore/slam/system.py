@@ -124,6 +124,11 @@ class Slam:
         assert self._mapper is not None
         self._mapper.wait_idle(timeout_s)
 
+    @property
+    def mapping_backlog(self) -> int:
+        """Keyframes handed to the mapper and not yet integrated (0 with the inline mapper)."""
+        return 0 if self._mapper is None else self._mapper.queue_size
+
     def map_snapshot(self) -> MapSnapshot:
         return self.map.snapshot()
 
