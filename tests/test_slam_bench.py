@@ -89,3 +89,30 @@ def test_rotation_alignment_recovers_a_frame_rotation() -> None:
     est = ref.copy()
     est[:, :3, :3] = np.einsum("ij,njk->nik", Q.T, ref[:, :3, :3])
     assert np.allclose(rotation_alignment(est, ref), Q, atol=1e-9)
+
+
+def test_wild_good_frames_count_only_good_frames_far_off_after_alignment() -> None:
+    """40 frames on a line, estimated exactly (any Sim(3) frame) except frame 30, 0.5 m off:
+    GOOD it is one wild GOOD frame; published as POOR it is not counted."""
+    from monoexplore.bench.slam import SlamRun, evaluate
+    from monoexplore.slam import TrackingQuality, TrackResult
+    from monoexplore.slam.types import SlamState
+
+    n = 40
+    T_true = np.array([make_T(np.eye(3), [0.1 * i, 0.02 * i * i / n, 1.0]) for i in range(n)])
+    S = make_T(so3_exp(np.array([0.1, 0.2, -0.3])), [1.0, -2.0, 0.5])
+    est = np.array([S @ T for T in T_true])
+    est[:, :3, 3] *= 0.5  # another scale
+    est[30, :3, 3] += [0.25, 0.0, 0.0]  # 0.5 m at the true scale
+
+    def run(q30: TrackingQuality) -> dict:
+        res = [TrackResult(i, est[i], q30 if i == 30 else TrackingQuality.GOOD,
+                           SlamState.TRACKING, 50, 60, (), 0, 0) for i in range(n)]
+        z = np.zeros(n)
+        run = SlamRun(np.arange(n, dtype=np.int64), res, z, z, 2, 100, 0, 0, 0)
+        return evaluate(run, T_true)
+
+    good, poor = run(TrackingQuality.GOOD), run(TrackingQuality.POOR)
+    assert good["wild_good_frames"] == 1 and poor["wild_good_frames"] == 0
+    assert good["wild_threshold"] == {"position_m": 0.3, "rotation_deg": 10.0}
+    assert good["good_position_error_max_m"] > 0.3 > poor["good_position_error_max_m"]

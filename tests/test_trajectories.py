@@ -64,3 +64,77 @@ def test_bad_names_and_durations() -> None:
         make_trajectory("loop-de-loop", room, 10.0)
     with pytest.raises(ValueError):
         make_trajectory("survey", room, 0.0)
+
+
+# --- the survey keeps textured surface in view ----------------------------------------------
+
+V = math.radians(TrajectoryConfig().view_vfov_deg) / 2
+
+
+def _box_room(floor: str = "plain") -> object:
+    from monoexplore.world.loader import room_from_dict
+
+    return room_from_dict({
+        "version": 1, "name": "box", "ceiling": 2.7,
+        "outline": [[0, 0], [8, 0], [8, 4], [0, 4]], "wall_texture": "plain",
+        "walls": [{"edge": 2, "texture": "poster"}], "floor_texture": floor,
+        "ceiling_texture": "plain", "start": {"position": [4, 2], "yaw": 0.0},
+    })
+
+
+def test_textured_panorama_columns_match_the_view_geometry() -> None:
+    """Camera 2 m from the poster (north) wall fills every column with it; the plain east
+    wall 4 m away shows only the floor below atan(z / 4), textured or not."""
+    from monoexplore.sim.trajectories import textured_panorama
+
+    z = np.array([1.25])
+    plain = textured_panorama(_box_room(), np.array([[4.0, 2.0]]), z, 2 * V, n_dirs=4)[0]
+    carpet = textured_panorama(_box_room("carpet"), np.array([[4.0, 2.0]]), z, 2 * V,
+                               n_dirs=4)[0]
+    assert plain[1] == pytest.approx(1.0)  # north: poster from floor to above the view
+    assert plain[0] == 0.0 and plain[3] == 0.0  # east / south: plain wall, plain floor
+    floor_east = (V - math.atan(1.25 / 4.0)) / (2 * V)
+    assert carpet[0] == pytest.approx(floor_east, abs=1e-9)
+    assert carpet[3] == pytest.approx(0.0)  # the south wall is 2 m away: no floor in view
+
+
+def test_yaw_path_turns_away_from_a_plain_stretch_and_only_there() -> None:
+    from monoexplore.sim.trajectories import textured_yaw_path
+
+    k, n = 8, 40  # 8 yaw states; outward = state 0 everywhere
+    dev = np.tile(np.array([((s + 4) % 8 - 4) * math.pi / 4 for s in range(k)]), (n, 1))
+    frac = np.ones((n, k))
+    frac[10:20, 0] = frac[10:20, 7] = 0.0  # outward and one neighbour plain for a stretch
+    path = textured_yaw_path(frac, dev, 0.5, math.pi, max_step=1)
+    # the smallest turn (one state, the side that is textured), only over the stretch
+    assert path.tolist() == [0] * 10 + [1] * 10 + [0] * 20
+    no_plain = textured_yaw_path(np.ones((n, k)), dev, 0.5, math.pi)
+    assert (no_plain == 0).all()
+
+
+@pytest.mark.parametrize(("room_name", "changed"),
+                         [("office", True), ("airlab", False), ("corridor", False)])
+def test_survey_view_shows_texture_all_round(room_name: str, changed: bool) -> None:
+    """Office: the outward view would stare at the plain west wall; the survey turns so at
+    least ~half the image is textured. Airlab and corridor already are: their yaw is the
+    outward one, unchanged."""
+    from monoexplore.sim.trajectories import (
+        _outward_yaw,
+        survey_loop,
+        textured_panorama,
+        textured_view_yaw,
+        view_fraction,
+    )
+
+    cfg = TrajectoryConfig()
+    room = load_room(room_name)
+    tr = make_trajectory("survey", room, 60.0)
+    on_loop = tr.t_s > 15.0
+    xyz, yaw = tr.xyz[on_loop][::10], tr.yaw[on_loop][::10]
+    pano = textured_panorama(room, xyz[:, :2], xyz[:, 2], 2 * V)
+    frac = view_fraction(pano, yaw, math.radians(cfg.view_hfov_deg))
+    assert frac.min() >= cfg.min_textured_view - 0.05
+    loop = survey_loop(room, cfg)
+    spacing = np.linalg.norm(np.diff(loop, axis=0), axis=1).mean()
+    outward = _outward_yaw(loop, cfg.yaw_smoothing_m / spacing)
+    assert (not np.array_equal(textured_view_yaw(room, loop, outward, cfg), outward)) is changed

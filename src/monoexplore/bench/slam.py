@@ -183,6 +183,9 @@ def evaluate(run: SlamRun, T_true: np.ndarray) -> dict:
         "rotation_rmse_deg": round(float(np.sqrt(np.mean(se.rotation_deg**2))), 3)
         if len(err) else None,
         "wild_good_frames": int((wild & se.good).sum()),
+        "wild_threshold": {"position_m": WILD_POSITION_M, "rotation_deg": WILD_ROTATION_DEG},
+        "good_position_error_max_m": round(float(err[se.good].max()), 4)
+        if se.good.any() else None,
         "tracked_fraction": round(float(ok.mean()), 4),
         "lost_events": run.lost_events,
         "relocalisations": run.relocalisations,

@@ -65,7 +65,7 @@ class SlamConfig:
 
     # --- keyframes (§5.1.1) ---
     keyframe_policy: KeyframePolicy = KeyframePolicy.ORIENTATION
-    kf_orientation_window_deg: float = 20.0  # the thesis says 30: see docs/slam.md
+    kf_orientation_window_deg: float = 10.0  # the thesis says 30: see docs/slam.md
     kf_min_distance_depth_frac: float = 0.075  # distance / mean scene depth (tum_ardrone)
     kf_min_interval_s: float = 0.2
     max_keyframes: int = 200
