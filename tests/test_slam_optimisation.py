@@ -8,8 +8,19 @@ import pytest
 
 from monoexplore.slam.ba_worker import ProcessBundleAdjuster
 from monoexplore.slam.bundle_adjust import BAProblem, bundle_adjust, jacobian_sparsity
+from monoexplore.slam.config import SlamConfig
+from monoexplore.slam.map import KeyFrame, SlamMap
+from monoexplore.slam.map_optimiser import GlobalAdjustmentPolicy
+from monoexplore.slam.mapper import MappingCore
 from monoexplore.slam.pose_refine import projection_jacobian, refine_pose, tukey_weights
+from monoexplore.slam.pyramid import PinholeCamera
 from monoexplore.slam.se3 import camera_centre, rotation_angle, se3_exp, so3_exp
+from monoexplore.slam.triangulation import (
+    best_unique,
+    best_unique_sparse,
+    segment_candidates,
+    segment_distances,
+)
 
 K = np.array([[400.0, 0.0, 320.0], [0.0, 400.0, 180.0], [0.0, 0.0, 1.0]])
 
@@ -195,3 +206,86 @@ def test_worker_process_gives_the_in_process_answer() -> None:
     assert np.allclose(remote.points, local.points, atol=1e-9)
     assert np.allclose(again.poses, local.poses, atol=1e-9)
     assert worker(pb).nfev == local.nfev  # closed: falls back to in-process
+
+
+# --- epipolar matching: the sparse candidate search equals the dense reference -----------------
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_sparse_epipolar_matching_equals_the_dense_reference(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, m, thr = 60, 400, 6.0
+    e0 = rng.uniform(0, 640, (n, 2))
+    e1 = e0 + rng.normal(0, 120, (n, 2))
+    e1[:5] = e0[:5]  # point-like segments (ray along the baseline)
+    q = rng.uniform(0, 640, (m, 2))
+    q[:n] = e0 + rng.uniform(0, 1, (n, 1)) * (e1 - e0) + rng.normal(0, 2, (n, 2))  # on-band
+    q[n:2 * n] = q[:n] + rng.normal(0, 2.0, (n, 2))  # rivals near the true match
+    desc_a = rng.normal(size=(n, 16))
+    desc_b = rng.normal(size=(m, 16))
+    desc_b[:n] = desc_a + rng.normal(0, 0.2, (n, 16))
+    desc_a /= np.linalg.norm(desc_a, axis=1, keepdims=True)
+    desc_b /= np.linalg.norm(desc_b, axis=1, keepdims=True)
+    dense = segment_distances(e0, e1, q)
+    r, c, d = segment_candidates(e0, e1, q, thr)
+    wr, wc = np.nonzero(dense <= thr)
+    assert set(zip(r.tolist(), c.tolist(), strict=True)) == set(
+        zip(wr.tolist(), wc.tolist(), strict=True))
+    assert np.allclose(d, dense[r, c])
+    scores = desc_a @ desc_b.T
+    masked = np.where(dense <= thr, scores, -np.inf)
+    want = best_unique(masked, q, 0.7, 3.0)
+    got = best_unique_sparse(r, c, scores[r, c], n, q, 0.7, 3.0)
+    assert np.array_equal(got, want)
+    assert (want >= 0).sum() > n // 3  # the case exercises real matches, not only -1
+
+
+# --- global adjustment when idle: not again once converged ------------------------------------
+
+
+def test_global_adjustment_policy_waits_once_converged() -> None:
+    pol = GlobalAdjustmentPolicy(converged_rel_reduction=1e-3, rerun_after_kf=5)
+    stats = {"cost_initial": 100.0, "cost_final": 99.95, "aborted": 0.0}
+    assert pol.converged(stats) and pol.converged(None)
+    assert not pol.converged({**stats, "cost_final": 99.0})
+    assert pol.due(converged=False, kf_since_global=1)
+    assert not pol.due(converged=True, kf_since_global=4)
+    assert pol.due(converged=True, kf_since_global=5)
+
+
+def small_map(point_noise: float) -> SlamMap:
+    """Three keyframes seeing 200 points exactly (plus ``point_noise`` on the points)."""
+    rng = np.random.default_rng(11)
+    X = scene(11, 200)
+    smap = SlamMap()
+    pid = smap.add_points(X + rng.normal(0, point_noise, X.shape), 0, np.zeros((200, 2)),
+                          np.zeros(200, np.int64))
+    for i in range(3):
+        T = pose(0.05 * i, [0.3 * i, 0.0, 0.0])
+        kf = KeyFrame(i, i, T, (np.zeros((4, 4), np.uint8),), None, np.zeros((2, 2)))
+        kf.add_observations(pid, project(T, X), np.zeros(200, np.int64))
+        smap.add_keyframe(kf)
+    return smap
+
+
+@pytest.mark.parametrize(("noise", "converged"), [(0.0, True), (0.05, False)])
+def test_global_adjustment_marks_a_converged_map(noise: float, converged: bool) -> None:
+    core = MappingCore(small_map(noise), PinholeCamera(640, 360, K), SlamConfig())
+    core.anchor_id = 0
+    core.global_ba_pending = True
+    assert core.global_ba()
+    assert not core.global_ba_pending and core.global_converged == converged
+    assert core.global_stats[-1]["cost_final"] <= core.global_stats[-1]["cost_initial"]
+    # what a new keyframe would set: pending again only if not converged
+    assert core.global_policy.due(core.global_converged, 1) == (not converged)
+
+
+def test_bundle_adjustment_with_every_keyframe_fixed_moves_only_points() -> None:
+    pb, poses, X = perturbed_problem(seed=12)
+    pb = BAProblem(poses, np.ones(len(poses), bool), pb.points, pb.obs_cam, pb.obs_pt,
+                   pb.obs_px, pb.obs_sigma, K)
+    res = bundle_adjust(pb)
+    assert np.array_equal(res.poses, poses)
+    # 0.3 px noise at 3-7 m over a 1.25 m baseline: depth sigma ~ z^2 / (f b) * 0.3 ~ 1.5 cm
+    assert np.median(np.linalg.norm(res.points - X, axis=1)) < 0.03
+    assert np.median(np.linalg.norm(pb.points - X, axis=1)) > 0.1  # from 0.1 m per axis

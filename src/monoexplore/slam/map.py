@@ -223,10 +223,16 @@ class SlamMap:
             self.points.arrays["n_attempted"][attempted] += 1
             self.points.arrays["n_found"][found] += 1
 
-    def tracking_view(self) -> TrackingView:
+    def tracking_view(self, ids: np.ndarray | None = None) -> TrackingView:
+        """What the tracker needs of the live points (or of the live ones among ``ids``)."""
         with self.lock:
             p = self.points
-            ids = np.flatnonzero(p.alive)
+            if ids is None:
+                ids = np.flatnonzero(p.alive)
+            else:
+                ids = np.unique(np.asarray(ids, np.int64))
+                ids = ids[(ids >= 0) & (ids < p.n)]
+                ids = ids[p.alive[ids]]
             poses = {k: kf.T_cw for k, kf in self.keyframes.items()}
             xyz, src = p.xyz[ids].copy(), p.source_kf[ids].copy()
             return TrackingView(

@@ -5,12 +5,36 @@ lock, writes the result back under it."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from monoexplore.slam.bundle_adjust import BAProblem, BAResult, bundle_adjust
 from monoexplore.slam.map import SlamMap
 from monoexplore.slam.pose_refine import robust_scale
+
+
+@dataclass(frozen=True)
+class GlobalAdjustmentPolicy:
+    """When the idle-time global adjustment is worth running (PTAM runs it after every
+    keyframe until it converges; on this map a global adjustment right after the local one
+    lowered the cost by a median 0.01 %, so a converged map waits for a few new keyframes)."""
+
+    converged_rel_reduction: float = 1e-3  # a full run lowering the cost less: converged
+    rerun_after_kf: int = 5  # once converged, run again after this many new keyframes
+    max_nfev_per_round: int = 15  # evaluations per re-weighting round (3 rounds)
+
+    def due(self, converged: bool, kf_since_global: int) -> bool:
+        """Is a global adjustment pending after a new keyframe? Always while the map has not
+        converged; once it has, only after ``rerun_after_kf`` new keyframes."""
+        return not converged or kf_since_global >= self.rerun_after_kf
+
+    def converged(self, stats: dict[str, float] | None) -> bool:
+        """Did this (not aborted) global adjustment find the map already adjusted?"""
+        if stats is None:
+            return True
+        c0, c1 = stats["cost_initial"], stats["cost_final"]
+        return c0 <= 0.0 or (c0 - c1) <= self.converged_rel_reduction * c0
 
 
 def gather_problem(smap: SlamMap, free_ids: list[int], K: np.ndarray,

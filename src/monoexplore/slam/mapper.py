@@ -8,9 +8,11 @@ cull bad points, adjust the newest keyframes locally; and a global adjustment wh
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from monoexplore.slam.bundle_adjust import BAResult, bundle_adjust
 from monoexplore.slam.config import SlamConfig
@@ -18,7 +20,7 @@ from monoexplore.slam.features import detect_corners, patch_descriptors
 from monoexplore.slam.initializer import InitialMap
 from monoexplore.slam.keyframe_policy import centre_distances, nearest_keyframes
 from monoexplore.slam.map import KeyFrame, SlamMap
-from monoexplore.slam.map_optimiser import adjust
+from monoexplore.slam.map_optimiser import GlobalAdjustmentPolicy, adjust
 from monoexplore.slam.pyramid import Frame, PinholeCamera, build_mosaic, small_blurry_image
 from monoexplore.slam.tracker import Tracker
 from monoexplore.slam.triangulation import (
@@ -39,14 +41,18 @@ def as_frame(kf: KeyFrame) -> Frame:
 
 
 class MappingCore:
-    def __init__(self, smap: SlamMap, camera: PinholeCamera, config: SlamConfig) -> None:
+    def __init__(self, smap: SlamMap, camera: PinholeCamera, config: SlamConfig,
+                 global_policy: GlobalAdjustmentPolicy | None = None) -> None:
         self.map = smap
         self.cam = camera
         self.cfg = config
+        self.global_policy = global_policy or GlobalAdjustmentPolicy()
         self.tracker = Tracker(camera, config)
         self.anchor_id: int | None = None
-        self.global_ba_pending = False
-        self.kf_since_global = 0
+        self.global_ba_pending = False  # the thread runs a global adjustment when idle
+        self.global_converged = False  # the last full global adjustment changed ~nothing
+        self.kf_since_global = 0  # keyframes since the last full global adjustment
+        self.global_stats: deque[dict[str, float]] = deque(maxlen=64)  # recent global runs
         self.pause: Callable[[], None] = lambda: None  # the thread wrapper gives way here
         self.ba_runner: Callable[..., BAResult] = bundle_adjust  # or a worker process
 
@@ -123,8 +129,9 @@ class MappingCore:
         # adjusted. Only the global adjustment gives way to new keyframes.
         self.local_ba(kf, None)
         self.prepare(kf)
-        self.global_ba_pending = True
         self.kf_since_global += 1
+        self.global_ba_pending = self.global_policy.due(self.global_converged,
+                                                        self.kf_since_global)
 
     def neighbours(self, kf: KeyFrame, k: int) -> list[KeyFrame]:
         with self.map.lock:
@@ -155,7 +162,7 @@ class MappingCore:
         assert other.targets is not None and other.target_descriptors is not None
         corners, desc = kf.corners, kf.descriptors
         if len(kf.obs_px) and len(corners):
-            d = np.linalg.norm(corners.px[:, None, :] - kf.obs_px[None], axis=2).min(1)
+            d = cKDTree(kf.obs_px).query(corners.px, k=1)[0]  # nearest observation
             free = d > c.feature_cell_px / 2
         else:
             free = np.ones(len(corners), bool)
@@ -185,10 +192,8 @@ class MappingCore:
     def refind(self, kf: KeyFrame, pid: np.ndarray | None) -> int:
         """Measure map points (``pid`` or all) in keyframe ``kf`` where it does not see them
         yet: PTAM's re-finding, which ties new keyframes to old parts of the map."""
-        view = self.map.tracking_view()
+        view = self.map.tracking_view(pid)
         mask = ~np.isin(view.ids, kf.obs_pid) & (view.source_kf != kf.id)
-        if pid is not None:
-            mask &= np.isin(view.ids, pid)
         if not mask.any():
             return 0
         view = view.subset(mask)
@@ -224,13 +229,20 @@ class MappingCore:
                self.cfg.ba_max_nfev, should_abort, self.pause, self.ba_runner)
 
     def global_ba(self, should_abort=None) -> bool:
-        """Adjust every keyframe but the first; True if it ran to the end."""
+        """Adjust every keyframe but the first; True if it ran to the end. After a run that
+        found the map converged (:class:`GlobalAdjustmentPolicy`), the next one waits for
+        ``rerun_after_kf`` new keyframes; an aborted run stays pending."""
         with self.map.lock:
             ids = list(self.map.keyframes)
+        pol = self.global_policy
         stats = adjust(self.map, ids, self.cam.K, self.anchor_id, self.cfg.ba_robust_c,
-                       self.cfg.ba_max_nfev, should_abort, self.pause, self.ba_runner)
+                       min(self.cfg.ba_max_nfev, pol.max_nfev_per_round), should_abort,
+                       self.pause, self.ba_runner)
+        if stats is not None:
+            self.global_stats.append(stats)
         done = stats is None or not stats["aborted"]
         if done:
             self.global_ba_pending = False
+            self.global_converged = pol.converged(stats)
             self.kf_since_global = 0
         return done

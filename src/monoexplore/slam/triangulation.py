@@ -39,7 +39,8 @@ def epipolar_segments(T_ba: np.ndarray, xa: np.ndarray, d_near: float, d_far: fl
 
 
 def segment_distances(e0: np.ndarray, e1: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Distances (N, M) from points q (M, 2) to the segments e0-e1 (N, 2 each)."""
+    """Distances (N, M) from points q (M, 2) to the segments e0-e1 (N, 2 each): the dense
+    reference for :func:`segment_candidates`."""
     d = e1 - e0
     L2 = np.maximum((d * d).sum(1), 1e-12)
     w = q[None, :, :] - e0[:, None, :]
@@ -52,7 +53,8 @@ def best_unique(scores: np.ndarray, targets: np.ndarray, min_score: float,
                 exclusion_px: float, margin: float = 0.03) -> np.ndarray:
     """Per row the column of the best score, or -1 if below ``min_score`` or ambiguous: a
     runner-up within ``margin`` that lies farther than ``exclusion_px`` from the winner (a
-    neighbouring corner of the same blob is no ambiguity)."""
+    neighbouring corner of the same blob is no ambiguity). The dense reference for
+    :func:`best_unique_sparse`."""
     if scores.shape[1] == 0:
         return np.full(len(scores), -1)
     rows = np.arange(len(scores))
@@ -62,6 +64,49 @@ def best_unique(scores: np.ndarray, targets: np.ndarray, min_score: float,
     rival = np.where(near, -np.inf, scores).max(axis=1)
     ok = (top >= min_score) & (rival < top - margin)
     return np.where(ok, best, -1)
+
+
+def segment_candidates(e0: np.ndarray, e1: np.ndarray, q: np.ndarray,
+                       max_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs (row i, column j, distance) with point ``q_j`` within ``max_dist`` of segment
+    ``e0_i-e1_i``: what :func:`segment_distances` gives, without its dense (N, M, 2) arrays.
+    The distance to the segment's line (one (N, 3) x (3, M) product) is a lower bound of the
+    distance to the segment, so only the pairs near the line are measured exactly."""
+    d = e1 - e0
+    L = np.linalg.norm(d, axis=1)
+    short = L < 1e-6  # a point-like segment: its line is undefined, test all of its pairs
+    n = np.column_stack([-d[:, 1], d[:, 0]]) / np.where(short, 1.0, L)[:, None]
+    line = np.column_stack([n, -(n * e0).sum(1)])
+    near_line = np.abs(line @ np.column_stack([q, np.ones(len(q))]).T) <= max_dist + 1e-9
+    near_line[short] = True
+    rows, cols = np.nonzero(near_line)
+    de = d[rows]
+    s_ = np.clip(((q[cols] - e0[rows]) * de).sum(1) / np.maximum((de * de).sum(1), 1e-12),
+                 0.0, 1.0)
+    dist = np.linalg.norm(q[cols] - (e0[rows] + s_[:, None] * de), axis=1)
+    keep = dist <= max_dist
+    return rows[keep], cols[keep], dist[keep]
+
+
+def best_unique_sparse(rows: np.ndarray, cols: np.ndarray, scores: np.ndarray, n_rows: int,
+                       targets: np.ndarray, min_score: float, exclusion_px: float,
+                       margin: float = 0.03) -> np.ndarray:
+    """:func:`best_unique` over the listed (row, column, score) entries only (every other
+    score -inf): per row the column of the best score, or -1."""
+    out = np.full(n_rows, -1)
+    if len(rows) == 0:
+        return out
+    order = np.lexsort((cols, -scores, rows))  # per row: best first, ties to the lower column
+    r, c, v = rows[order], cols[order], scores[order]
+    first = np.flatnonzero(np.r_[True, r[1:] != r[:-1]])
+    best_c = np.full(n_rows, -1)
+    top = np.full(n_rows, -np.inf)
+    best_c[r[first]], top[r[first]] = c[first], v[first]
+    far = np.linalg.norm(targets[c] - targets[best_c[r]], axis=1) > exclusion_px
+    rival = np.full(n_rows, -np.inf)
+    np.maximum.at(rival, r[far], v[far])
+    ok = (top >= min_score) & (rival < top - margin)
+    return np.where(ok, best_c, -1)
 
 
 def refine_subpixel(mosaic_a: Mosaic, mosaic_b: Mosaic, px_a: np.ndarray, px_b: np.ndarray,
@@ -94,10 +139,10 @@ def match_along_epipolar(
         ib = np.flatnonzero(cb.level == lv)
         if len(ia) == 0 or len(ib) == 0:
             continue
-        dist = segment_distances(e0[ia], e1[ia], cb.px[ib])
-        scores = desc_a[ia] @ desc_b[ib].T
-        scores[dist > max_dist_px * (1 << int(lv))] = -np.inf
-        best = best_unique(scores, cb.px[ib], min_ncc, 3.0 * (1 << int(lv)))
+        r, c, _ = segment_candidates(e0[ia], e1[ia], cb.px[ib], max_dist_px * (1 << int(lv)))
+        scores = np.einsum("ij,ij->i", desc_a[ia][r], desc_b[ib][c])
+        best = best_unique_sparse(r, c, scores, len(ia), cb.px[ib], min_ncc,
+                                  3.0 * (1 << int(lv)))
         m = best >= 0
         ia_all.append(ia[m])
         ib_all.append(ib[best[m]])
