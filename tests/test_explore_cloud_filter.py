@@ -9,6 +9,7 @@ from monoexplore.config import from_mapping
 from monoexplore.errors import ConfigError, SensorError
 from monoexplore.explore.cloud_filter import (
     filter_cloud,
+    filter_cloud_layers,
     neighbour_counts,
     pass_through_z,
     radius_outlier_removal,
@@ -92,3 +93,20 @@ def test_early_z_cut_gives_the_thesis_order_result() -> None:
     reference = pass_through_z(radius_outlier_removal(pts, cfg.radius_m, cfg.min_neighbours),
                                cfg.z_min_m, cfg.z_max_m)
     np.testing.assert_array_equal(filter_cloud(pts, cfg), reference)
+
+
+def test_filter_layers_keep_floor_points_for_rays_only() -> None:
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(0, 1, (1500, 2)), rng.uniform(-0.4, 3.4, 1500)])
+    cfg = CloudFilterConfig()
+    obstacles, rays = filter_cloud_layers(pts, cfg, floor_min_m=0.2)
+    np.testing.assert_array_equal(obstacles, filter_cloud(pts, cfg))  # the thesis's filter
+    np.testing.assert_array_equal(rays, obstacles)
+    obstacles, rays = filter_cloud_layers(pts, cfg, floor_min_m=-0.3)
+    assert obstacles[:, 2].min() >= 0.2 and rays[:, 2].min() >= -0.3
+    low = int((rays[:, 2] < 0.2).sum())
+    assert low > 100 and len(rays) == len(obstacles) + low
+    far = np.array([[9.0, 9.0, 0.0]])  # an isolated floor point is an outlier for rays too
+    assert len(filter_cloud_layers(np.concatenate([pts, far]), cfg, -0.3)[1]) == len(rays)
+    with pytest.raises(SensorError):
+        filter_cloud_layers(np.zeros((3, 2)), cfg, -0.3)

@@ -1,5 +1,6 @@
-"""Occupancy grid (thesis §5.2.2-5.2.4): density heuristic, ray-cast free space, visited
-square, consistency under point moves, and rescaling."""
+"""Occupancy grid (thesis §5.2.2-5.2.4): density heuristic, ray-cast free space (the thesis's
+2-D field-of-view rays and our 3-D point rays), visited square, consistency under point moves,
+and rescaling."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from monoexplore.explore.config import GridConfig, RaycastConfig
+from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig
 from monoexplore.explore.grid import DronePose, GridGeometry
 from monoexplore.explore.occupancy import OccupancyMap, density_probability
 from monoexplore.explore.raycast import ray_cells, table_for
@@ -17,6 +18,7 @@ from monoexplore.explore.visited import VisitedMap, square_slices, visited_squar
 from monoexplore.messages import Header
 
 GRID = GridConfig(resolution_m=0.1, width_cells=50, height_cells=50, origin_xy_m=(0.0, 0.0))
+FOV = RaycastConfig(mode=FreeSpaceMode.FOV_RAYS)  # the thesis's 2-D rays
 
 
 def _points_in_cell(row: int, col: int, n: int, z: float = 1.0) -> np.ndarray:
@@ -40,13 +42,16 @@ def test_grid_values_and_obstacle_threshold() -> None:
     occ.set_points(pts)
     data = occ.data()
     assert data.dtype == np.int8
-    assert data[1, 1:5].tolist() == [10, 40, 70, 100]
+    assert data[1, 2:5].tolist() == [40, 70, 100]
     assert occ.obstacle[1, 1:5].tolist() == [False, True, True, True]  # > 1/3
-    assert (data[0] == -1).all() and (data == -1).sum() == 50 * 50 - 4
+    assert data[1, 1] == -1  # one point and never seen free: no evidence either way
+    assert (data[0] == -1).all() and (data == -1).sum() == 50 * 50 - 3
+    occ.free[1, 1] = True  # seen free: a single point then reads as eq. 5.3's 0.1
+    assert occ.data()[1, 1] == 10 and occ.known_free[1, 1] and not occ.unknown[1, 1]
 
 
 def test_free_space_stops_at_the_first_obstacle() -> None:
-    occ = OccupancyMap(GRID, RaycastConfig())
+    occ = OccupancyMap(GRID, FOV)
     occ.set_points(_wall(30, range(20, 31)))
     assert occ.integrate_view(DronePose(1.05, 2.55, 1.0, 0.0))  # cell (25, 10), looking +x
     assert occ.free[25, 10:30].all()
@@ -56,7 +61,7 @@ def test_free_space_stops_at_the_first_obstacle() -> None:
 
 
 def test_a_ray_that_hits_nothing_gives_no_information() -> None:
-    occ = OccupancyMap(GRID, RaycastConfig())
+    occ = OccupancyMap(GRID, FOV)
     occ.set_points(_wall(30, range(20, 31)))
     occ.integrate_view(DronePose(1.05, 2.55, 1.0, 0.0))
     geo = occ.geometry
@@ -64,20 +69,20 @@ def test_a_ray_that_hits_nothing_gives_no_information() -> None:
     ray = list(zip(rows[inside].tolist(), cols[inside].tolist(), strict=True))
     assert not any(occ.obstacle[r, c] for r, c in ray)  # the 40 deg ray misses the wall
     assert not any(occ.free[r, c] for r, c in ray[1:])
-    empty = OccupancyMap(GRID, RaycastConfig())  # a clean room: nothing to see
+    empty = OccupancyMap(GRID, FOV)  # a clean room: nothing to see
     assert not empty.integrate_view(DronePose(2.5, 2.5, 1.0, 1.0))
     assert not empty.free.any()
 
 
 def test_max_range_limits_free_space() -> None:
-    occ = OccupancyMap(GRID, RaycastConfig(max_range_m=1.0))
+    occ = OccupancyMap(GRID, RaycastConfig(mode=FreeSpaceMode.FOV_RAYS, max_range_m=1.0))
     occ.set_points(_wall(30, range(20, 31)))
     occ.integrate_view(DronePose(1.05, 2.55, 1.0, 0.0))
     assert not occ.free.any()  # the wall is 2 m away: out of range
 
 
 def test_obstacles_follow_moved_points_and_win_over_free() -> None:
-    occ = OccupancyMap(GRID, RaycastConfig())
+    occ = OccupancyMap(GRID, FOV)
     occ.set_points(_wall(30, range(20, 31)))
     occ.integrate_view(DronePose(1.05, 2.55, 1.0, 0.0))
     v = occ.version
@@ -90,6 +95,79 @@ def test_obstacles_follow_moved_points_and_win_over_free() -> None:
     same = occ.version
     assert not occ.set_points(_wall(20, range(20, 31)))
     assert occ.version == same
+
+
+# --- 3-D point rays (the default) ------------------------------------------------------------
+POSE = DronePose(1.05, 2.55, 1.0, 0.0)  # cell (25, 10), camera 1 m up, looking +x
+
+
+def _point_map(points: np.ndarray, **kw) -> OccupancyMap:
+    occ = OccupancyMap(GRID, RaycastConfig(**{"near_range_m": 0.0, **kw}))
+    occ.set_points(points[points[:, 2] >= 0.2], points)  # obstacles: the thesis's z >= 0.2 m
+    return occ
+
+
+def _floor_point(col: int, row: int = 25) -> np.ndarray:
+    return _points_in_cell(row, col, 1, z=0.0)
+
+
+def test_point_ray_clears_only_its_low_part() -> None:
+    # ray (25, 10) -> (25, 40): z_i = 1 - i/30 <= 0.7 from i = 9; end margin 2: i <= 28
+    occ = _point_map(_floor_point(40))
+    assert occ.integrate_view(POSE)
+    rows, cols = np.nonzero(occ.free)
+    assert set(rows.tolist()) == {25} and cols.tolist() == list(range(19, 39))
+    assert occ.data()[25, 19] == 0 and occ.data()[25, 18] == -1 and occ.data()[25, 39] == -1
+
+
+def test_point_ray_stops_below_what_stands_in_a_cell() -> None:
+    desk_front = _wall(30, range(20, 31), n=2)
+    desk_front[:, 2] = 0.8  # above the free-marking ceiling: no ray ends there
+    occ = _point_map(np.concatenate([_floor_point(40), desk_front]))
+    occ.integrate_view(POSE)
+    # the dilated point heights start at col 29, where the ray is at 0.37 m < 0.8 + 0.1 m
+    assert np.nonzero(occ.free[25])[0].tolist() == list(range(19, 29))
+    assert not occ.free[:, 29:].any() and occ.obstacle[25, 30]
+
+
+def test_point_ray_runs_over_what_stands_lower_than_it() -> None:
+    low = _points_in_cell(25, 14, 2, z=0.3)  # height 0.7 (dilated: cols 13-15); ray >= 0.83
+    occ = _point_map(np.concatenate([_floor_point(40), low]), end_margin_cells=0)
+    occ.integrate_view(POSE)
+    assert np.nonzero(occ.free[25])[0].tolist() == list(range(19, 41))
+    assert not occ.free[25, 14]  # the low thing itself is an obstacle, never seen free
+
+
+def test_points_out_of_view_give_nothing() -> None:
+    behind, high = _floor_point(2), _points_in_cell(25, 40, 1, z=0.69)
+    occ = _point_map(np.concatenate([behind, high]), vertical_half_fov_deg=0.5)
+    assert not occ.integrate_view(POSE) and not occ.free.any()  # behind / too steep
+    near = _point_map(_points_in_cell(25, 14, 1, z=0.0))  # 68 deg below the horizon
+    assert not near.integrate_view(POSE)
+    wall = _point_map(_wall(40, range(20, 31)))  # all above 0.7 m: nothing low to see
+    assert not wall.integrate_view(POSE) and not wall.free.any()
+    assert not _point_map(_floor_point(40), max_range_m=2.0).integrate_view(POSE)
+
+
+def test_near_field_is_the_thesis_rays_cut_short() -> None:
+    occ = _point_map(_wall(40, range(0, 50)), near_range_m=1.5)  # 3 m ahead, all above 0.7 m
+    assert occ.integrate_view(POSE)
+    assert occ.free[25, 11:26].all() and not occ.free[25, 26:].any()  # 15 cells = 1.5 m
+    assert not occ.free[:, :10].any()  # only the camera's wedge
+    lone = _point_map(np.concatenate([_wall(40, range(0, 50)), _points_in_cell(25, 20, 1, 0.3)]),
+                      near_range_m=1.5)
+    lone.integrate_view(POSE)  # one point (no obstacle) still stops it, at its dilated cell
+    assert lone.free[25, 11:19].all() and not lone.free[25, 19:].any()
+    clean = _point_map(_floor_point(2), near_range_m=1.5)  # nothing ahead: a ray meets nothing
+    assert not clean.integrate_view(POSE)
+
+
+def test_point_rays_follow_a_rescale() -> None:
+    occ = _point_map(_floor_point(40))
+    occ.rescale((1.05, 2.55, 1.0), 0.5)  # the floor point is now at col 25, z = 0.5
+    np.testing.assert_allclose(occ.ray_points[0], [1.05 + 0.5 * 3.0, 2.55, 0.5])
+    occ.integrate_view(POSE)  # z_i = 1 - 0.5 i/15 <= 0.7 from i = 9; i <= 13
+    assert np.nonzero(occ.free[25])[0].tolist() == list(range(19, 24))
 
 
 def test_points_outside_the_grid_are_counted_not_used() -> None:
@@ -157,7 +235,7 @@ def test_rescale_maps_cells_where_they_belong(row: int, col: int, factor: float,
 
 
 def test_rescale_moves_obstacles_and_free_space_together() -> None:
-    occ = OccupancyMap(GRID, RaycastConfig())
+    occ = OccupancyMap(GRID, FOV)
     occ.set_points(_wall(30, range(20, 31)))
     occ.integrate_view(DronePose(1.05, 2.55, 1.0, 0.0))
     occ.rescale((1.0, 2.55, 1.0), 0.5)  # the map was twice too large

@@ -12,8 +12,15 @@ import pytest
 from monoexplore.bench.planner import bench_planner, synthetic_room_cloud
 from monoexplore.config import from_mapping
 from monoexplore.errors import ConfigError, SensorError
-from monoexplore.explore import DistanceMethod, DronePose, ExploreConfig, Planner, StrategyKind
-from monoexplore.explore.config import GridConfig
+from monoexplore.explore import (
+    DistanceMethod,
+    DronePose,
+    ExploreConfig,
+    GridGeometry,
+    Planner,
+    StrategyKind,
+)
+from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig
 from monoexplore.geometry.transforms import rpy_to_quat
 from monoexplore.messages import (
     Direction,
@@ -136,6 +143,13 @@ def test_dra_method_and_yaml_style_config() -> None:
         from_mapping(ExploreConfig, {"strategy": "spiral"})
     with pytest.raises(ConfigError, match="path_clearance_m"):
         from_mapping(ExploreConfig, {"targets": {"path_clearance_m": 2.0}})
+    thesis = from_mapping(ExploreConfig, {"raycast": {"mode": "fov_rays"}})
+    assert thesis.raycast.mode is FreeSpaceMode.FOV_RAYS
+    assert ExploreConfig().raycast.mode is FreeSpaceMode.POINT_RAYS
+    for bad in ({"mode": "voxels"}, {"near_range_m": -1.0}, {"end_margin_cells": 1.5},
+                {"floor_min_m": 0.9}, {"clear_max_height_m": 0.0}):
+        with pytest.raises(ConfigError, match="raycast"):
+            from_mapping(ExploreConfig, {"raycast": bad})
 
 
 def _fake_slam_view(world: np.ndarray, pose: DronePose, fov_deg: float = 80.0,
@@ -166,6 +180,42 @@ def test_closed_loop_exploration_grows_knowledge_and_stays_safe() -> None:
         pose = DronePose(d.x, d.y, pose.z, math.radians(d.yaw_deg))
     assert len(known) >= 10 and known[-1] > 2 * known[0]
     assert max(planner.decision_ms) < 1000
+
+
+def _desk_room(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A 6 m room (walls at +-3 m, textured 0.2-2.5 m), a textured floor, and a 0.75 m desk at
+    x 1-2, y -0.5-0.5 whose faces show only a few features. Returns (cloud, desk mask)."""
+    n = 1500
+    side = rng.integers(0, 4, n)
+    u = rng.uniform(-3, 3, n)
+    wx = np.where(side == 0, 3.0, np.where(side == 1, -3.0, u))
+    wy = np.where(side == 2, 3.0, np.where(side == 3, -3.0, u))
+    walls = np.column_stack([wx, wy, rng.uniform(0.2, 2.5, n)])
+    floor = np.column_stack([rng.uniform(-2.9, 2.9, (3000, 2)), rng.normal(0.0, 0.02, 3000)])
+    floor = floor[~((np.abs(floor[:, 0] - 1.5) < 0.55) & (np.abs(floor[:, 1]) < 0.55))]
+    front = np.column_stack([np.full(12, 1.0), rng.uniform(-0.5, 0.5, 12),
+                             rng.uniform(0.2, 0.75, 12)])
+    top = np.column_stack([rng.uniform(1.0, 2.0, 12), rng.uniform(-0.5, 0.5, 12),
+                           np.full(12, 0.75)])
+    xs, ys = GridGeometry.from_config(SMALL).centres()
+    desk = (np.abs(xs - 1.5) < 0.5) & (np.abs(ys) < 0.5)
+    return np.concatenate([walls, floor, front, top]), desk
+
+
+@pytest.mark.parametrize("mode", list(FreeSpaceMode))
+def test_a_low_desk_with_few_features_is_not_marked_free(mode: FreeSpaceMode) -> None:
+    cloud, desk = _desk_room(np.random.default_rng(5))
+    planner = _planner(raycast=RaycastConfig(mode=mode))
+    for x, yaw in ((-2.0, 0.0), (-1.5, 0.3), (-1.5, -0.3), (-0.5, 0.0)):
+        planner.update(cloud, DronePose(x, 0.0, 1.0, yaw))
+    free = planner.occupancy.known_free
+    xs, ys = planner.occupancy.geometry.centres()
+    ahead = (xs > -1.0) & (xs < 0.8) & (np.abs(ys) < 0.5)  # the floor before the desk
+    if mode is FreeSpaceMode.FOV_RAYS:  # the thesis: rays to the far wall cross the desk top
+        assert free[desk].mean() > 0.5
+    else:  # our point rays: nothing low enough crosses the desk (a dilated edge at most)
+        assert free[desk].mean() < 0.1
+    assert free[ahead].mean() > 0.9
 
 
 def test_bench_planner_writes_json(tmp_path) -> None:

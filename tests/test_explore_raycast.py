@@ -1,4 +1,5 @@
-"""Bresenham rays (thesis Algorithm 2) against an exact-rational reference, and the ray table."""
+"""Bresenham rays (thesis Algorithm 2) against an exact-rational reference, the ray table, and
+the 3-D point rays built on the same lines."""
 
 from __future__ import annotations
 
@@ -9,10 +10,14 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from monoexplore.explore.grid import GridGeometry
 from monoexplore.explore.raycast import (
+    bresenham_fan,
     bresenham_line,
     fov_offsets_deg,
     line_offsets,
+    point_ray_free_cells,
+    points_in_view,
     ray_table,
 )
 
@@ -82,3 +87,41 @@ def test_fov_has_one_ray_per_degree() -> None:
     offs = fov_offsets_deg(80.0, 1.0)
     assert len(offs) == 81 and offs[0] == -40 and offs[-1] == 40
     assert len(fov_offsets_deg(80.0, 2.0)) == 41
+
+
+@given(st.integers(0, 60), st.integers(0, 60),
+       st.lists(st.tuples(st.integers(-30, 90), st.integers(-30, 90)), min_size=1, max_size=8))
+def test_fan_lines_are_algorithm_2_lines(r0: int, c0: int, ends: list[tuple[int, int]]) -> None:
+    rows, cols, n = bresenham_fan((r0, c0), np.array(ends))
+    for k, (r1, c1) in enumerate(ends):
+        assert n[k] == max(abs(r1 - r0), abs(c1 - c0))
+        got = list(zip(rows[k, : n[k] + 1].tolist(), cols[k, : n[k] + 1].tolist(), strict=True))
+        assert got == bresenham_line(r0, c0, r1, c1)
+
+
+def test_points_in_view_is_the_camera_wedge() -> None:
+    pts = np.array([[3.0, 0.0, 0.0],  # ahead, 18.4 deg down
+                    [3.0, 2.6, 1.0],  # 40.9 deg left: outside the 40 deg half-angle
+                    [3.0, 2.4, 1.0],  # 38.7 deg left
+                    [-3.0, 0.0, 1.0],  # behind
+                    [1.0, 0.0, 0.0],  # 45 deg down: below the 30 deg half-angle
+                    [0.0, 0.0, 0.0]])  # straight below the camera
+    got = points_in_view(pts, (0.0, 0.0, 1.0), 0.0, 40.0, 30.0, None)
+    assert got.tolist() == [True, False, True, False, False, False]
+    turned = points_in_view(pts, (0.0, 0.0, 1.0), math.pi, 40.0, 30.0, None)  # wraps +-pi
+    assert turned.tolist() == [False, False, False, True, False, False]
+    assert not points_in_view(pts, (0.0, 0.0, 1.0), 0.0, 40.0, 30.0, 2.9)[0]
+
+
+def test_point_ray_free_cells_exact_small_case() -> None:
+    geo = GridGeometry(20, 5, 0.1, (0.0, 0.0))
+    height = np.full(geo.shape, -np.inf)
+    cam, end = (0.05, 0.25, 1.0), np.array([[1.05, 0.25, 0.0]])  # cell (2, 0) -> (2, 10)
+    rows, cols = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
+    assert set(rows.tolist()) == {2} and cols.tolist() == [5, 6, 7, 8, 9]  # z_i = 1 - i/10
+    height[2, 8] = 0.3  # something 0.3 m tall: the ray is at 0.2 m there and stops
+    rows, cols = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
+    assert cols.tolist() == [5, 6, 7]
+    far = np.array([[3.05, 0.25, 0.0]])  # beyond the grid's edge at col 19: blocked there
+    rows, cols = point_ray_free_cells(np.full(geo.shape, -np.inf), geo, cam, far, 0.5, 0.1, 0)
+    assert cols.tolist() == list(range(15, 20))  # z_i = 1 - i/30 <= 0.5 from i = 15

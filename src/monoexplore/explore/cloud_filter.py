@@ -51,6 +51,23 @@ def pass_through_z(points: np.ndarray, z_min_m: float, z_max_m: float) -> np.nda
     return points[(z >= z_min_m) & (z <= z_max_m)]
 
 
+def filter_cloud_layers(
+    points: np.ndarray, cfg: CloudFilterConfig, floor_min_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The §5.2.2 filter for two uses: (obstacle points, ray points).
+
+    One radius outlier removal over ``floor_min_m .. z_max_m`` (plus the radius), then two
+    pass-throughs: the thesis's ``z_min_m .. z_max_m`` for obstacles, and ``floor_min_m ..
+    z_max_m`` for the ends of free-space rays, which need the floor points the thesis drops.
+    The obstacle points are exactly :func:`filter_cloud`'s when ``floor_min_m >= z_min_m``.
+    """
+    pts = as_points(points)
+    lo = min(floor_min_m, cfg.z_min_m)
+    pts = pass_through_z(pts, lo - cfg.radius_m, cfg.z_max_m + cfg.radius_m)
+    pts = radius_outlier_removal(pts, cfg.radius_m, cfg.min_neighbours)
+    return pass_through_z(pts, cfg.z_min_m, cfg.z_max_m), pass_through_z(pts, lo, cfg.z_max_m)
+
+
 def filter_cloud(points: np.ndarray, cfg: CloudFilterConfig) -> np.ndarray:
     """§5.2.2: radius outlier removal, then the pass-through; returns the reliable points.
 

@@ -24,6 +24,13 @@ class StrategyKind(enum.StrEnum):
     NEAREST_FRONTIER = "nearest_frontier"  # Yamauchi 1997 baseline
 
 
+class FreeSpaceMode(enum.StrEnum):
+    """How rays mark free space (``raycast.mode``; see ``docs/explore.md``)."""
+
+    POINT_RAYS = "point_rays"  # (ours, default) 3-D rays camera -> map points, low part only
+    FOV_RAYS = "fov_rays"  # thesis §5.2.2 as printed: 2-D rays to the first obstacle cell
+
+
 class DistanceMethod(enum.StrEnum):
     """Distance transform used by the planner (both are kept; see ``distance.py``)."""
 
@@ -85,17 +92,48 @@ class GridConfig:
 
 @dataclass(frozen=True, slots=True)
 class RaycastConfig:
-    """§5.2.2 / Algorithm 2: free space from Bresenham rays over the camera's field of view."""
+    """§5.2.2 / Algorithm 2: free space from Bresenham rays over the camera's field of view.
 
+    ``point_rays`` (the default, ours) casts a ray from the camera to every map point in the
+    field of view and clears only the cells it crosses at most ``clear_max_height_m`` above the
+    floor, stopping where it passes below the points standing in a cell; ``fov_rays`` is the
+    thesis's 2-D version (81 rays, free up to the first obstacle cell).
+    """
+
+    mode: FreeSpaceMode = FreeSpaceMode.POINT_RAYS
     fov_deg: float = 80.0  # thesis: 40 deg left to 40 deg right
-    ray_step_deg: float = 1.0  # thesis: one ray per degree
+    ray_step_deg: float = 1.0  # thesis: one ray per degree (fov_rays)
     max_range_m: float | None = None  # thesis: rays run to the end of the grid
+    clear_max_height_m: float = 0.7  # (ours) a ray proves a cell empty only below this height
+    vertical_half_fov_deg: float = 30.0  # (ours) camera 25.7 deg + pitch; points outside unseen
+    floor_min_m: float = -0.3  # (ours) lowest map point used as a ray end (floor noise)
+    block_margin_m: float = 0.1  # (ours) a ray stops below a cell's point height + this
+    block_dilation_cells: int = 1  # (ours) point heights spread to 8-neighbours (gaps in faces)
+    end_margin_cells: int = 2  # (ours) the last cells before a ray's map point stay unknown
+    near_range_m: float = 1.0  # (ours) thesis 2-D rays, stopped by any point, this far
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "mode", FreeSpaceMode(self.mode))
+        except ValueError:
+            modes = ", ".join(m.value for m in FreeSpaceMode)
+            raise ConfigError(f"raycast.mode must be one of {modes}, got {self.mode!r}") from None
         _positive("raycast.fov_deg", self.fov_deg)
         _positive("raycast.ray_step_deg", self.ray_step_deg)
+        _positive("raycast.clear_max_height_m", self.clear_max_height_m)
+        _positive("raycast.vertical_half_fov_deg", self.vertical_half_fov_deg)
+        if not (math.isfinite(self.near_range_m) and self.near_range_m >= 0):
+            raise ConfigError(f"raycast.near_range_m must be >= 0, got {self.near_range_m}")
         if self.max_range_m is not None:
             _positive("raycast.max_range_m", self.max_range_m)
+        if not (math.isfinite(self.floor_min_m) and self.floor_min_m < self.clear_max_height_m):
+            raise ConfigError("raycast.floor_min_m must be finite and below clear_max_height_m")
+        if not (math.isfinite(self.block_margin_m) and self.block_margin_m >= 0):
+            raise ConfigError(f"raycast.block_margin_m must be >= 0, got {self.block_margin_m}")
+        for name in ("block_dilation_cells", "end_margin_cells"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ConfigError(f"raycast.{name} must be an integer >= 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,20 +1,25 @@
 """The occupancy grid (thesis §5.2.2): point density for obstacles, ray casting for free space.
 
-Two layers: ``counts`` (filtered map points per cell, recomputed from the *whole* current
-cloud on every update, so bundle-adjustment moves of points are followed exactly) and
-``free`` (accumulated from the rays cast at every pose). A cell is an obstacle when its
-density probability (eq. 5.3) exceeds the threshold (1/3); an obstacle always wins over free.
+Layers: ``counts`` (filtered map points per cell) and ``point_height`` (the highest of them,
+spread to the neighbours), both recomputed from the *whole* current cloud on every update, so
+bundle-adjustment moves of points are followed exactly; and ``free`` (accumulated from the
+rays cast at every pose). A cell is an obstacle when its density probability (eq. 5.3)
+exceeds the threshold (1/3); an obstacle always wins over free. A cell is known when it is an
+obstacle or was seen free: one or two points below the threshold are no evidence either way.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
-from monoexplore.explore.config import GridConfig, RaycastConfig
+from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig
 from monoexplore.explore.grid import DronePose, GridGeometry
 from monoexplore.explore.raycast import (
     fov_offsets_deg,
     free_cells_from_rays,
+    point_ray_free_cells,
+    points_in_view,
     ray_cells,
     ray_directions,
     table_for,
@@ -34,6 +39,25 @@ def point_counts(points_xy: np.ndarray, geo: GridGeometry) -> tuple[np.ndarray, 
     return counts.astype(np.int32), int((~ok).sum())
 
 
+def point_height_layer(
+    points: np.ndarray, geo: GridGeometry, floor_m: float, dilation_cells: int
+) -> np.ndarray:
+    """(H, W) height of the highest point per cell, at least ``floor_m`` where there is one
+    (-inf where none), grey-dilated over ``dilation_cells`` so sparse faces have no gaps.
+
+    Objects stand on the floor, so a point at height h in a cell means something fills that
+    cell from ``floor_m`` (the free-marking ceiling) up to at least h.
+    """
+    out = np.full(geo.shape, -np.inf)
+    rc = geo.cells_of(points[:, :2])
+    ok = geo.inside(rc[:, 0], rc[:, 1])
+    np.maximum.at(out, (rc[ok, 0], rc[ok, 1]), np.maximum(points[ok, 2], floor_m))
+    if dilation_cells > 0:
+        kernel = np.ones((2 * dilation_cells + 1,) * 2, dtype=np.uint8)
+        out = cv2.dilate(out, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    return out
+
+
 def density_probability(counts: np.ndarray, probabilities: tuple[float, ...]) -> np.ndarray:
     """Eq. 5.3: rho = 1/10, 2/5, 7/10 for 1, 2, 3 points, 1 for more (0 for none)."""
     lut = np.array((0.0, *probabilities))
@@ -50,6 +74,8 @@ class OccupancyMap:
         self.counts = np.zeros(self.geometry.shape, dtype=np.int32)
         self.free = np.zeros(self.geometry.shape, dtype=bool)
         self.points = np.zeros((0, 3))
+        self.ray_points = np.zeros((0, 3))
+        self.point_height = np.full(self.geometry.shape, -np.inf)
         self.points_outside = 0
         self.version = 0
         self._table = table_for(self.geometry)
@@ -70,13 +96,13 @@ class OccupancyMap:
 
     @property
     def known_free(self) -> np.ndarray:
-        """Known cells that are not obstacles (free, or with too few points to be one)."""
-        return ~self.unknown & ~self._obstacle
+        """Cells seen free that are not obstacles (they may hold one or two points)."""
+        return self.free & ~self._obstacle
 
     @property
     def unknown(self) -> np.ndarray:
-        """Cells with no point and never seen free (value -1)."""
-        return (self.counts == 0) & ~self.free
+        """Cells neither an obstacle nor ever seen free (value -1)."""
+        return ~self.free & ~self._obstacle
 
     def data(self) -> np.ndarray:
         """``nav_msgs/OccupancyGrid`` values (H, W) int8: 0-100 occupancy, -1 unknown."""
@@ -92,9 +118,15 @@ class OccupancyMap:
         return OccupancyGrid(header, g.resolution_m, g.width, g.height, g.origin_xy, data)
 
     # --- updates ------------------------------------------------------------------------------
-    def set_points(self, points: np.ndarray) -> bool:
-        """Replace the obstacle layer by the density of the (filtered) cloud; True if changed."""
+    def set_points(self, points: np.ndarray, ray_points: np.ndarray | None = None) -> bool:
+        """Replace the obstacle layers by the (filtered) cloud; ``ray_points`` (default: the
+        same) are the ends of point rays, floor points included. True if the grid changed."""
         self.points = np.asarray(points, dtype=float).reshape(-1, 3)
+        rays = self.points if ray_points is None else ray_points
+        self.ray_points = np.asarray(rays, dtype=float).reshape(-1, 3)
+        rc = self.raycast
+        self.point_height = point_height_layer(self.points, self.geometry,
+                                               rc.clear_max_height_m, rc.block_dilation_cells)
         counts, self.points_outside = point_counts(self.points[:, :2], self.geometry)
         obstacle = self._lut_obstacle[np.minimum(counts, len(self._lut_obstacle) - 1)]
         changed = not np.array_equal(counts, self.counts)
@@ -103,20 +135,48 @@ class OccupancyMap:
         return changed
 
     def integrate_view(self, pose: DronePose) -> bool:
-        """Ray-cast the camera's field of view from ``pose`` (Algorithm 2 rays, one per
-        degree); True if new cells became free. A pose outside the grid gives nothing."""
+        """Ray-cast the camera's field of view from ``pose`` (``raycast.mode``); True if new
+        cells became free. A pose outside the grid gives nothing."""
         start = self.geometry.cell_of(pose.x, pose.y)
         if not self.geometry.inside(*start):
             return False
-        rows, cols, inside = ray_cells(
-            self._table, self.geometry, start, ray_directions(pose.yaw_deg, self._fov),
-            self._max_cells(),
-        )
-        fr, fc = free_cells_from_rays(self._obstacle, rows, cols, inside)
+        if self.raycast.mode is FreeSpaceMode.FOV_RAYS:
+            fr, fc = self._fov_ray_cells(pose, start, self._obstacle, self._max_cells())
+        else:
+            fr, fc = self._point_ray_cells(pose)
+            if self.raycast.near_range_m > 0:
+                nr, nc = self._fov_ray_cells(pose, start, np.isfinite(self.point_height)
+                                             | self._obstacle, self._near_cells())
+                fr, fc = np.concatenate([fr, nr]), np.concatenate([fc, nc])
         changed = bool((~self.free[fr, fc]).any())
         self.free[fr, fc] = True
         self.version += changed
         return changed
+
+    def _fov_ray_cells(self, pose: DronePose, start: tuple[int, int], obstacle: np.ndarray,
+                       max_free_cells: int | None):
+        """Thesis §5.2.2: 81 Algorithm 2 rays, free up to the first ``obstacle`` cell (and
+        at most ``max_free_cells`` from the drone)."""
+        rows, cols, inside = ray_cells(
+            self._table, self.geometry, start, ray_directions(pose.yaw_deg, self._fov),
+            self._max_cells(),
+        )
+        return free_cells_from_rays(obstacle, rows, cols, inside, max_free_cells)
+
+    def _near_cells(self) -> int:
+        return int(self.raycast.near_range_m / self.geometry.resolution_m)
+
+    def _point_ray_cells(self, pose: DronePose):
+        """Ours: 3-D rays from the camera to the low map points in view (see raycast.py)."""
+        rc, cam = self.raycast, (pose.x, pose.y, pose.z)
+        pts = self.ray_points[self.ray_points[:, 2] <= rc.clear_max_height_m]
+        pts = pts[points_in_view(pts, cam, pose.yaw, rc.fov_deg / 2, rc.vertical_half_fov_deg,
+                                 rc.max_range_m)]
+        if len(pts) == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return point_ray_free_cells(self.point_height, self.geometry, cam, pts,
+                                    rc.clear_max_height_m, rc.block_margin_m,
+                                    rc.end_margin_cells)
 
     def _max_cells(self) -> int | None:
         if self.raycast.max_range_m is None:
@@ -126,5 +186,6 @@ class OccupancyMap:
     def rescale(self, fixed: tuple[float, float, float], factor: float) -> None:
         """§5.2.4: move the free layer and the stored cloud about the fixed point."""
         self.free = rescale_layer(self.free, self.geometry, fixed[:2], factor)
-        self.set_points(rescale_points(self.points, fixed, factor))
+        self.set_points(rescale_points(self.points, fixed, factor),
+                        rescale_points(self.ray_points, fixed, factor))
         self.version += 1

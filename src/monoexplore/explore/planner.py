@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from monoexplore.errors import SensorError
-from monoexplore.explore.cloud_filter import filter_cloud
+from monoexplore.explore.cloud_filter import filter_cloud_layers
 from monoexplore.explore.config import ExploreConfig, StrategyKind
 from monoexplore.explore.decision import (
     Decision,
@@ -83,9 +83,10 @@ class Planner:
         pts = np.asarray(cloud.points if isinstance(cloud, PointCloud) else cloud)
         if pts.shape == self._last_cloud.shape and np.array_equal(pts, self._last_cloud):
             return False
-        filtered = filter_cloud(pts, self.config.cloud_filter)  # raises before any change
+        obstacles, ray_ends = filter_cloud_layers(  # raises before any change
+            pts, self.config.cloud_filter, self.config.raycast.floor_min_m)
         self._last_cloud = pts.copy()
-        return self.occupancy.set_points(filtered)
+        return self.occupancy.set_points(obstacles, ray_ends)
 
     def rescale(self, fixed_point: tuple[float, ...], factor: float) -> None:
         """§5.2.4: the SLAM scale changed by ``factor`` about ``fixed_point`` (map frame)."""

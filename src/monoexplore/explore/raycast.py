@@ -147,12 +147,19 @@ def first_true(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def free_cells_from_rays(
-    obstacle: np.ndarray, rows: np.ndarray, cols: np.ndarray, inside: np.ndarray
+    obstacle: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    inside: np.ndarray,
+    max_free_cells: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """§5.2.2: cells before the first obstacle of a ray are free; a ray that hits nothing
-    inside the grid gives no information (Fig. 5.4: a clean wall is invisible)."""
+    inside the grid gives no information (Fig. 5.4: a clean wall is invisible). With
+    ``max_free_cells`` only the first cells of a ray (after the start) can become free."""
     hits = obstacle[rows, cols] & inside
     hit, first = first_true(hits)
+    if max_free_cells is not None:
+        first = np.minimum(first, max_free_cells + 1)
     idx = np.arange(rows.shape[1])
     free = hit[:, None] & (idx[None, :] < first[:, None])
     return rows[free], cols[free]
@@ -168,3 +175,77 @@ def lines_of_sight_hit(
     """For every integer degree, whether the line of sight from ``start`` meets an obstacle."""
     rows, cols, inside = ray_cells(table, geometry, start, np.arange(360), max_cells)
     return (obstacle[rows, cols] & inside).any(axis=1)
+
+
+# --- 3-D point rays (ours; docs/explore.md "Free space from point rays") ----------------------
+def bresenham_fan(
+    start: tuple[int, int], ends: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Algorithm 2 from one cell to many: rows, cols (N, L) and step counts n (N,).
+
+    Line k's cells are ``(rows[k, i], cols[k, i])`` for ``i = 0..n[k]`` (both ends included);
+    entries past ``n[k]`` are padding. Same closed form as :func:`bresenham_minor_steps`.
+    """
+    ends = np.asarray(ends, dtype=np.int64).reshape(-1, 2)
+    dr, dc = ends[:, 0] - start[0], ends[:, 1] - start[1]
+    d_major = np.maximum(np.abs(dr), np.abs(dc))
+    d_minor = np.minimum(np.abs(dr), np.abs(dc))
+    i = np.arange(int(d_major.max(initial=0)) + 1)[None, :]
+    dm_safe = np.maximum(d_major, 1)[:, None]
+    minor = -((dm_safe - 2 * i * d_minor[:, None]) // (2 * dm_safe))
+    steep = (np.abs(dr) > np.abs(dc))[:, None]
+    rows = start[0] + np.where(dr >= 0, 1, -1)[:, None] * np.where(steep, i, minor)
+    cols = start[1] + np.where(dc >= 0, 1, -1)[:, None] * np.where(steep, minor, i)
+    return rows, cols, d_major
+
+
+def points_in_view(
+    points: np.ndarray,
+    camera_xyz: tuple[float, float, float],
+    yaw: float,
+    half_fov_deg: float,
+    vertical_half_fov_deg: float,
+    max_range_m: float | None,
+) -> np.ndarray:
+    """Mask of the points inside the camera's view wedge: bearing within ``half_fov_deg`` of
+    the yaw, elevation angle within ``vertical_half_fov_deg``, range within ``max_range_m``."""
+    d = points - np.asarray(camera_xyz, dtype=float)
+    rng = np.hypot(d[:, 0], d[:, 1])
+    bearing = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - yaw)))
+    elevation = np.arctan2(d[:, 2], rng)
+    ok = (np.abs(bearing) <= math.radians(half_fov_deg) + 1e-9) & (rng > 0.0)
+    ok &= np.abs(elevation) <= math.radians(vertical_half_fov_deg) + 1e-9
+    return ok if max_range_m is None else ok & (rng <= max_range_m)
+
+
+def point_ray_free_cells(
+    point_height: np.ndarray,
+    geometry: GridGeometry,
+    camera_xyz: tuple[float, float, float],
+    ends_xyz: np.ndarray,
+    clear_max_height_m: float,
+    block_margin_m: float,
+    end_margin_cells: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cells the 3-D segments camera -> ``ends_xyz`` prove empty (our extension of §5.2.2).
+
+    Along segment k the height is z_i = z_c + (i / n_k)(z_k - z_c) at Bresenham cell i. The
+    segment stops at the first inner cell where it runs below ``point_height`` (the highest map
+    point standing there, -inf if none) + ``block_margin_m``, or leaves the grid: it could not
+    have passed there. Before that, a cell is free where z_i <= ``clear_max_height_m`` and
+    i <= n_k - ``end_margin_cells``: no floor-standing object taller than z_i is in it.
+    """
+    start = geometry.cell_of(camera_xyz[0], camera_xyz[1])
+    rows, cols, n = bresenham_fan(start, geometry.cells_of(ends_xyz[:, :2]))
+    i = np.arange(rows.shape[1])[None, :]
+    on_ray = i <= n[:, None]
+    inside = geometry.inside(rows, cols)
+    np.clip(rows, 0, geometry.height - 1, out=rows)
+    np.clip(cols, 0, geometry.width - 1, out=cols)
+    z = camera_xyz[2] + i / np.maximum(n, 1)[:, None] * (ends_xyz[:, 2:3] - camera_xyz[2])
+    inner = on_ray & (i > 0) & (i < n[:, None])
+    blocked = (inner & (z < point_height[rows, cols] + block_margin_m)) | (on_ray & ~inside)
+    hit, first = first_true(blocked)
+    stop = np.where(hit, first, rows.shape[1])[:, None]
+    free = (i < stop) & (z <= clear_max_height_m) & (i <= (n - end_margin_cells)[:, None])
+    return rows[free], cols[free]
