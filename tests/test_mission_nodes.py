@@ -294,3 +294,30 @@ def test_slam_node_waits_for_a_mapper_lagging_beyond_the_bound():
         clock.set_ns(t)
         unbounded._bound_mapping_lag()
     assert slam.waits == 1  # no bound configured: never waits
+
+
+def test_exploration_node_keeps_a_reset_maps_obstacles_and_waits_for_alignment():
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    node = ExplorationNode(bus, Planner(MissionConfig().explore), 200 * MS)
+    old = box_room_cloud()
+    bus.publish("/slam/points", PointCloud(Header(1, 0, "map"), old))
+    bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))  # activates the node
+    bus.publish("/events", Event(Header(0, 0, "map"), "slam_map_reset", {"map_id": 1}))
+    views = []
+    node.planner.update = lambda cloud=None, pose=None: views.append((cloud, pose))  # type: ignore[method-assign]
+    for k in range(4):  # the new map is not aligned yet: no views from a dead-reckoned pose
+        clock.set_ns((k + 1) * 250 * MS)
+        bus.publish("/slam/status", status(clock.now_ns()))
+        bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
+    assert views == []
+    bus.publish("/events", Event(Header(0, 0, "map"), "slam_aligned", {}))
+    new = np.array([[0.5, 0.5, 1.0], [0.6, 0.5, 1.0]])
+    bus.publish("/slam/points", PointCloud(Header(2, 0, "map"), new))
+    cloud = views[-1][0]
+    assert len(cloud) == len(old) + len(new)  # the old map's walls are still obstacles
+    np.testing.assert_array_equal(cloud[-2:], new)
+    clock.set_ns(2000 * MS)
+    bus.publish("/slam/status", status(clock.now_ns()))
+    bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
+    assert views[-1][1] is not None  # aligned again: views resume

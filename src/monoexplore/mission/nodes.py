@@ -189,6 +189,8 @@ class FusionNode:
     def _emit(self, events: list[Event]) -> None:
         self._inputs += 1
         for e in events:
+            if e.name == "slam_map_reset":  # the old map's cloud must never get the new sim
+                self._raw = None
             self.bus.publish("/events", e)
             if e.name == "rescale" or e.name == "slam_aligned":
                 self._publish_cloud()
@@ -290,7 +292,12 @@ class ExplorationNode:
         self.alt: Latest = bus.subscribe_latest("/drone/altimeter")
         self.active, self._view_ns, self._seq = False, -(10**18), 0
         self.decisions: list[tuple[int, dict]] = []
-        bus.subscribe("/slam/points", lambda c: self.planner.update(cloud=c.points))
+        # points of SLAM maps lost to a reset (map frame): still obstacles, kept beside the
+        # current map's cloud; views wait until the new map is aligned to the map frame
+        self.archive = np.zeros((0, 3))
+        self._cloud = np.zeros((0, 3))
+        self.aligned = True
+        bus.subscribe("/slam/points", self._on_cloud)
         bus.subscribe("/ekf/pose", self._on_pose)
         bus.subscribe("/planner/strategy", self._on_strategy)
         bus.subscribe("/events", self._on_event)
@@ -300,14 +307,25 @@ class ExplorationNode:
         return s is not None and s.detail["quality"] == "good" and s.detail["state"] == (
             SlamState.TRACKING.value)
 
+    def _on_cloud(self, c: PointCloud) -> None:
+        self._cloud = np.asarray(c.points, dtype=float).reshape(-1, 3)
+        pts = np.vstack([self.archive, self._cloud]) if len(self.archive) else self._cloud
+        self.planner.update(cloud=pts)
+
     def _on_pose(self, p: PoseStamped) -> None:
         t = p.header.stamp_ns
-        if self.active and self._tracking() and t - self._view_ns >= self.period:
+        if (self.active and self.aligned and self._tracking()
+                and t - self._view_ns >= self.period):
             self._view_ns = t
             self.planner.update(pose=p)
 
     def _on_event(self, e: Event) -> None:
-        if e.name == "rescale":
+        if e.name == "slam_map_reset":
+            self.archive = np.vstack([self.archive, self._cloud])
+            self._cloud, self.aligned = np.zeros((0, 3)), False
+        elif e.name == "slam_aligned":
+            self.aligned = True
+        elif e.name == "rescale":
             self.planner.rescale(tuple(e.detail["fixed_point"]), float(e.detail["ratio"]))
         elif e.name == TASK_FAILED:
             self.planner.tracking_lost(float(e.detail["x"]), float(e.detail["y"]))
