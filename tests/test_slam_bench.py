@@ -116,3 +116,24 @@ def test_wild_good_frames_count_only_good_frames_far_off_after_alignment() -> No
     assert good["wild_good_frames"] == 1 and poor["wild_good_frames"] == 0
     assert good["wild_threshold"] == {"position_m": 0.3, "rotation_deg": 10.0}
     assert good["good_position_error_max_m"] > 0.3 > poor["good_position_error_max_m"]
+
+
+def test_bench_ate_agrees_with_evo(dataset, tmp_path) -> None:
+    """The JSON's Sim(3) ATE is what ``evo_ape tum true.tum est.tum -as`` computes from the TUM
+    files written beside it (evo's own reader, association and Umeyama alignment)."""
+    from evo.core import metrics, sync
+    from evo.tools import file_interface
+
+    root, _ = dataset
+    res = bench_slam("box", "arc", str(tmp_path / "slam.json"), dataset_dir=str(root),
+                     inline_mapper=True, realtime=False)
+    assert len(res["est_tum"]) == 1
+    ref = file_interface.read_tum_trajectory_file(res["true_tum"])
+    est = file_interface.read_tum_trajectory_file(res["est_tum"][0])
+    ref, est = sync.associate_trajectories(ref, est, max_diff=0.005)
+    est.align(ref, correct_scale=True)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    evo_rmse = ape.get_statistic(metrics.StatisticsType.rmse)
+    assert evo_rmse > 0
+    assert res["ate_sim3_rmse_m"] == pytest.approx(evo_rmse, rel=0.02, abs=1e-4)
