@@ -27,6 +27,7 @@ import numpy as np
 
 from monoexplore.errors import MonoexploreError
 from monoexplore.geometry.camera import CameraModel
+from monoexplore.worker_process import stop_worker
 from monoexplore.world.room import Room
 
 
@@ -150,13 +151,7 @@ class ProcessRenderer:
         """Stop the worker and free the shared memory. Idempotent."""
         proc, self._proc = self._proc, None
         if proc is not None:
-            try:
-                if proc.stdin is not None:
-                    proc.stdin.close()
-                proc.wait(timeout=10.0)
-            except (OSError, subprocess.TimeoutExpired):
-                proc.kill()
-                proc.wait()
+            stop_worker(proc, 10.0)
         self._release_shm()
 
     def __enter__(self) -> ProcessRenderer:

@@ -21,6 +21,7 @@ import sys
 from collections.abc import Callable
 
 from monoexplore.slam.bundle_adjust import BAProblem, BAResult, bundle_adjust
+from monoexplore.worker_process import stop_worker
 
 log = logging.getLogger("monoexplore.slam")
 
@@ -67,12 +68,5 @@ class ProcessBundleAdjuster:
 
     def close(self) -> None:
         proc, self._proc = self._proc, None
-        if proc is None:
-            return
-        try:
-            if proc.stdin is not None:
-                proc.stdin.close()
-            proc.wait(timeout=5.0)
-        except (OSError, subprocess.TimeoutExpired):
-            proc.kill()
-            proc.wait()
+        if proc is not None:
+            stop_worker(proc, 5.0)
