@@ -296,7 +296,7 @@ def test_slam_node_waits_for_a_mapper_lagging_beyond_the_bound():
     assert slam.waits == 1  # no bound configured: never waits
 
 
-def test_exploration_node_keeps_a_reset_maps_obstacles_and_waits_for_alignment():
+def test_exploration_node_keeps_a_reset_maps_obstacles():
     clock = SimClock()
     bus = Bus(clock, mission_registry())
     node = ExplorationNode(bus, Planner(MissionConfig().explore), 200 * MS)
@@ -304,20 +304,27 @@ def test_exploration_node_keeps_a_reset_maps_obstacles_and_waits_for_alignment()
     bus.publish("/slam/points", PointCloud(Header(1, 0, "map"), old))
     bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))  # activates the node
     bus.publish("/events", Event(Header(0, 0, "map"), "slam_map_reset", {"map_id": 1}))
-    views = []
-    node.planner.update = lambda cloud=None, pose=None: views.append((cloud, pose))  # type: ignore[method-assign]
-    for k in range(4):  # the new map is not aligned yet: no views from a dead-reckoned pose
-        clock.set_ns((k + 1) * 250 * MS)
-        bus.publish("/slam/status", status(clock.now_ns()))
-        bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
-    assert views == []
-    bus.publish("/events", Event(Header(0, 0, "map"), "slam_aligned", {}))
+    updates = []
+    node.planner.update = lambda cloud=None, pose=None: updates.append((cloud, pose))  # type: ignore[method-assign]
     new = np.array([[0.5, 0.5, 1.0], [0.6, 0.5, 1.0]])
     bus.publish("/slam/points", PointCloud(Header(2, 0, "map"), new))
-    cloud = views[-1][0]
+    cloud = updates[-1][0]
     assert len(cloud) == len(old) + len(new)  # the old map's walls are still obstacles
     np.testing.assert_array_equal(cloud[-2:], new)
-    clock.set_ns(2000 * MS)
-    bus.publish("/slam/status", status(clock.now_ns()))
-    bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
-    assert views[-1][1] is not None  # aligned again: views resume
+    bus.publish("/events", Event(Header(0, 0, "map"), "slam_map_reset", {"map_id": 2}))
+    bus.publish("/slam/points", PointCloud(Header(3, 0, "map"), new[:1]))
+    assert len(updates[-1][0]) == len(old) + len(new) + 1  # every lost map is kept
+
+
+def test_fusion_node_drops_the_old_maps_cloud_on_a_reset():
+    from monoexplore.mission.nodes import FusionNode
+
+    class _Est:
+        slam_to_map = None
+
+    bus = Bus(SimClock(), mission_registry())
+    node = FusionNode.__new__(FusionNode)
+    node.bus, node.est, node._inputs = bus, _Est(), 0
+    node._raw = PointCloud(Header(1, 0, "slam"), box_room_cloud())
+    node._emit([Event(Header(0, 0, "map"), "slam_map_reset", {"map_id": 1})])
+    assert node._raw is None  # never transformed with the new map's similarity

@@ -293,10 +293,10 @@ class ExplorationNode:
         self.active, self._view_ns, self._seq = False, -(10**18), 0
         self.decisions: list[tuple[int, dict]] = []
         # points of SLAM maps lost to a reset (map frame): still obstacles, kept beside the
-        # current map's cloud; views wait until the new map is aligned to the map frame
+        # current map's cloud (views go on from the EKF pose, dead-reckoned until the new map
+        # is aligned: blocking them left the grid frozen for a 93 s alignment, airlab seed 4)
         self.archive = np.zeros((0, 3))
         self._cloud = np.zeros((0, 3))
-        self.aligned = True
         bus.subscribe("/slam/points", self._on_cloud)
         bus.subscribe("/ekf/pose", self._on_pose)
         bus.subscribe("/planner/strategy", self._on_strategy)
@@ -314,17 +314,14 @@ class ExplorationNode:
 
     def _on_pose(self, p: PoseStamped) -> None:
         t = p.header.stamp_ns
-        if (self.active and self.aligned and self._tracking()
-                and t - self._view_ns >= self.period):
+        if self.active and self._tracking() and t - self._view_ns >= self.period:
             self._view_ns = t
             self.planner.update(pose=p)
 
     def _on_event(self, e: Event) -> None:
         if e.name == "slam_map_reset":
             self.archive = np.vstack([self.archive, self._cloud])
-            self._cloud, self.aligned = np.zeros((0, 3)), False
-        elif e.name == "slam_aligned":
-            self.aligned = True
+            self._cloud = np.zeros((0, 3))
         elif e.name == "rescale":
             self.planner.rescale(tuple(e.detail["fixed_point"]), float(e.detail["ratio"]))
         elif e.name == TASK_FAILED:
