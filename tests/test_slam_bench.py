@@ -20,18 +20,6 @@ from test_slam_scene import box_room, sideways_then_arc
 DT_NS = 33_333_333
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_blas_thread():
-    """Multi-threaded BLAS on a busy 2-core machine makes small matrix products ~1000x slower."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(1, "blas"):
-        yield
-
-
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("synthetic_euroc")

@@ -25,18 +25,6 @@ from monoexplore.slam.triangulation import (
 K = np.array([[400.0, 0.0, 320.0], [0.0, 400.0, 180.0], [0.0, 0.0, 1.0]])
 
 
-@pytest.fixture(autouse=True)
-def _one_blas_thread():
-    """Multi-threaded BLAS on small matrices only adds contention (BA is 5-8x slower)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(1, "blas"):
-        yield
-
-
 def pose(yaw: float, centre) -> np.ndarray:
     """T_cw of a camera at ``centre`` turned by ``yaw`` about its y axis."""
     R = so3_exp(np.array([0.0, yaw, 0.0]))
