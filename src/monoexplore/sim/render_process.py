@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import pickle
+import select
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -70,7 +71,10 @@ class ProcessRenderer:
             self._release_shm()
             raise RenderWorkerError(f"render worker did not start: {exc}") from exc
         self._send((spec, self._shm.name, slots))
-        self._expect("ready", start_timeout_s)
+        if not select.select([self._proc.stdout], [], [], start_timeout_s)[0]:
+            self.close()
+            raise RenderWorkerError(f"render worker not ready after {start_timeout_s:g} s")
+        self._expect("ready")
 
     # --- the protocol --------------------------------------------------------------------
 
@@ -89,7 +93,7 @@ class ProcessRenderer:
         except (EOFError, OSError, pickle.UnpicklingError) as exc:
             raise RenderWorkerError(f"render worker died (exit code {proc.poll()})") from exc
 
-    def _expect(self, what: str, timeout_s: float | None = None) -> tuple:
+    def _expect(self, what: str) -> tuple:
         msg = self._receive()
         if msg[0] == "error":
             raise RenderWorkerError(f"render worker failed: {msg[1]}")
