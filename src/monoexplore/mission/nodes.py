@@ -25,7 +25,7 @@ from monoexplore.drone.interface import Drone
 from monoexplore.explore import DronePose, Planner
 from monoexplore.explore.decision import DecisionKind
 from monoexplore.fusion import SlamObservation, StateEstimator
-from monoexplore.fusion.types import FilterState
+from monoexplore.fusion.types import FilterState, FusionEvent
 from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix
 from monoexplore.messages import (
     Altimeter,
@@ -189,10 +189,10 @@ class FusionNode:
     def _emit(self, events: list[Event]) -> None:
         self._inputs += 1
         for e in events:
-            if e.name == "slam_map_reset":  # the old map's cloud must never get the new sim
+            if e.name == FusionEvent.MAP_RESET:  # the old map's cloud must never get the new sim
                 self._raw = None
             self.bus.publish("/events", e)
-            if e.name == "rescale" or e.name == "slam_aligned":
+            if e.name in (FusionEvent.RESCALE, FusionEvent.ALIGNED):
                 self._publish_cloud()
 
     def _on_map(self, cloud: PointCloud) -> None:
@@ -319,10 +319,10 @@ class ExplorationNode:
             self.planner.update(pose=p)
 
     def _on_event(self, e: Event) -> None:
-        if e.name == "slam_map_reset":
+        if e.name == FusionEvent.MAP_RESET:
             self.archive = np.vstack([self.archive, self._cloud])
             self._cloud = np.zeros((0, 3))
-        elif e.name == "rescale":
+        elif e.name == FusionEvent.RESCALE:
             self.planner.rescale(tuple(e.detail["fixed_point"]), float(e.detail["ratio"]))
         elif e.name == TASK_FAILED:
             self.planner.tracking_lost(float(e.detail["x"]), float(e.detail["y"]))
