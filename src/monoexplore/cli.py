@@ -37,6 +37,14 @@ def cmd_rooms(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rooms_generate(args: argparse.Namespace) -> int:
+    from monoexplore.world.generator import write_generated_room
+
+    gen = write_generated_room(args.seed, args.out, overwrite=args.force)
+    print(f"wrote {args.out}: {gen.summary()}")
+    return 0
+
+
 def cmd_check_room(args: argparse.Namespace) -> int:
     from monoexplore.world import load_room
 
@@ -158,10 +166,18 @@ def _seeds(text: str) -> list[int]:
                                          f"{text!r}") from None
 
 
+def _nonnegative_int(text: str) -> int:
+    if not text.isascii() or not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return int(text)
+
+
 def cmd_bench_explore(args: argparse.Namespace) -> int:
     from monoexplore.bench.explore import bench_explore
+    from monoexplore.world import expand_room_specs
 
-    result = bench_explore(args.rooms.split(","), args.strategies.split(","), args.seeds,
+    rooms = expand_room_specs(args.rooms.split(","))
+    result = bench_explore(rooms, args.strategies.split(","), args.seeds,
                            args.json, args.out, jobs=args.jobs,
                            max_flight_time_s=args.max_flight_time)
     print(result["table"])
@@ -179,10 +195,19 @@ def build_parser() -> argparse.ArgumentParser:
         description="Monocular autonomous exploration with a (simulated) AR.Drone 2.0.",
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    room_help = "built-in room name (see `monoexplore rooms`) or path to a room YAML file"
+    room_help = ("built-in room name (see `monoexplore rooms`), gen:N (the generated room of "
+                 "seed N) or path to a room YAML file")  # fmt: skip
 
-    s = sub.add_parser("rooms", help="list the built-in rooms")
+    s = sub.add_parser("rooms", help="list the built-in rooms, or generate a room file")
     s.set_defaults(func=cmd_rooms)
+    rsub = s.add_subparsers(dest="rooms_command", metavar="ACTION")
+    r = rsub.add_parser("list", help="list the built-in rooms (also: `rooms` alone)")
+    r.set_defaults(func=cmd_rooms)
+    r = rsub.add_parser("generate", help="write the procedurally generated room gen:N to a file")
+    r.add_argument("--seed", type=_nonnegative_int, required=True, help="N (>= 0)")
+    r.add_argument("--out", required=True, help="YAML file to write")
+    r.add_argument("--force", action="store_true", help="overwrite an existing file")
+    r.set_defaults(func=cmd_rooms_generate)
 
     s = sub.add_parser("check-room", help="validate a room file")
     s.add_argument("room", help=room_help)
@@ -275,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_bench_slam)
 
     b = bsub.add_parser("explore", help="missions over rooms x strategies x seeds")
-    b.add_argument("--rooms", default="airlab", help="comma-separated rooms (names or paths)")
+    b.add_argument("--rooms", default="airlab",
+                   help="comma-separated rooms: names, paths, gen:N, ranges gen:A-B")
     b.add_argument("--strategies", default=",".join(strategies))
     b.add_argument("--seeds", type=_seeds, default=[1], help="N (= 1..N) or a list 1,2,3")
     b.add_argument("--json", default=None)

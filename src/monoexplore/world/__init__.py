@@ -4,6 +4,13 @@ Ground truth lives here. The autonomy stack (slam, fusion, control, explore) mus
 this package; import-linter enforces it.
 """
 
+from monoexplore.world.generator import (
+    GeneratedRoom,
+    RoomGenConfig,
+    generate_room,
+    generate_room_dict,
+    generate_room_yaml,
+)
 from monoexplore.world.loader import (
     HULL_RADIUS_M,
     builtin_rooms,
@@ -22,19 +29,26 @@ from monoexplore.world.room import (
     Texture,
     WallOverride,
 )
+from monoexplore.world.roomspec import expand_room_specs
 from monoexplore.world.textures import generate_texture, surface_seed
 
 __all__ = [
     "HULL_RADIUS_M",
     "BoxObstacle",
     "CylinderObstacle",
+    "GeneratedRoom",
     "Lighting",
     "Obstacle",
     "Room",
+    "RoomGenConfig",
     "StartPose",
     "Texture",
     "WallOverride",
     "builtin_rooms",
+    "expand_room_specs",
+    "generate_room",
+    "generate_room_dict",
+    "generate_room_yaml",
     "generate_texture",
     "load_room",
     "room_from_dict",

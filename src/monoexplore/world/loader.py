@@ -66,9 +66,15 @@ def builtin_rooms() -> list[str]:
 
 
 def load_room(spec: str | os.PathLike[str]) -> Room:
-    """A built-in room by name, or the room in the YAML file at path ``spec``.
+    """A built-in room by name, a generated one, or the room in the YAML file at ``spec``.
 
+    ``gen:N`` is the generated room of seed N (:func:`monoexplore.world.generator.generate_room`).
     A name wins over a file of the same name in the working directory (use ``./name``)."""
+    if isinstance(spec, str) and spec.startswith("gen:"):
+        from monoexplore.world.generator import generate_room  # lazy: it imports this module
+        from monoexplore.world.roomspec import parse_gen_spec
+
+        return generate_room(parse_gen_spec(spec))
     if isinstance(spec, str) and spec in builtin_rooms():
         text = resources.files("monoexplore.world").joinpath(f"builtin/{spec}.yaml").read_text()
         return room_from_yaml(text, source=f"builtin:{spec}")
@@ -77,7 +83,9 @@ def load_room(spec: str | os.PathLike[str]) -> Room:
     path = Path(spec)
     if not path.is_file():
         names = ", ".join(builtin_rooms())
-        raise RoomError("file", f"no such file, and not a built-in room ({names})", str(spec))
+        raise RoomError(
+            "file", f"no such file, and not a built-in room ({names}) or gen:N", str(spec)
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -114,13 +122,14 @@ def room_to_dict(room: Room) -> dict[str, Any]:
         "walls": [{"edge": w.edge, "texture": w.texture.value} for w in room.walls],
         "floor_texture": room.floor_texture.value,
         "ceiling_texture": room.ceiling_texture.value,
-        "obstacles": [_obstacle_to_dict(o) for o in room.obstacles],
+        "obstacles": [obstacle_to_dict(o) for o in room.obstacles],
         "start": {"position": list(room.start.position), "yaw": room.start.yaw},
         "lighting": {"ambient": room.lighting.ambient, "directional": room.lighting.directional},
     }
 
 
-def _obstacle_to_dict(o: Obstacle) -> dict[str, Any]:
+def obstacle_to_dict(o: Obstacle) -> dict[str, Any]:
+    """Plain-data form of one obstacle, as in a room file."""
     if isinstance(o, CylinderObstacle):
         return {"type": "cylinder", "center": list(o.center), "radius": o.radius,
                 "height": o.height, "texture": o.texture.value}  # fmt: skip
