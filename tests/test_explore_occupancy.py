@@ -46,7 +46,7 @@ def test_grid_values_and_obstacle_threshold() -> None:
     assert occ.obstacle[1, 1:5].tolist() == [False, True, True, True]  # > 1/3
     assert data[1, 1] == -1  # one point and never seen free: no evidence either way
     assert (data[0] == -1).all() and (data == -1).sum() == 50 * 50 - 3
-    occ.free[1, 1] = True  # seen free: a single point then reads as eq. 5.3's 0.1
+    occ.free[1, 1] = occ.floor_proven[1, 1] = True  # seen free: one point reads as 0.1
     assert occ.data()[1, 1] == 10 and occ.known_free[1, 1] and not occ.unknown[1, 1]
 
 
@@ -102,7 +102,8 @@ POSE = DronePose(1.05, 2.55, 1.0, 0.0)  # cell (25, 10), camera 1 m up, looking 
 
 
 def _point_map(points: np.ndarray, **kw) -> OccupancyMap:
-    occ = OccupancyMap(GRID, RaycastConfig(**{"near_range_m": 0.0, **kw}))
+    base = {"near_range_m": 0.0, "clear_max_height_m": 0.7, "report_max_height_m": 0.7}
+    occ = OccupancyMap(GRID, RaycastConfig(**{**base, **kw}))
     occ.set_points(points[points[:, 2] >= 0.2], points)  # obstacles: the thesis's z >= 0.2 m
     return occ
 

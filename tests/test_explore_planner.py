@@ -3,6 +3,7 @@ with a fake SLAM, and the benchmark function."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -20,7 +21,7 @@ from monoexplore.explore import (
     Planner,
     StrategyKind,
 )
-from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig
+from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig, RayEnds
 from monoexplore.geometry.transforms import rpy_to_quat
 from monoexplore.messages import (
     Direction,
@@ -33,10 +34,14 @@ from monoexplore.messages import (
 )
 
 SMALL = GridConfig(width_cells=120, height_cells=120, origin_xy_m=(-6.0, -6.0))
+# the planner's mechanics on a synthetic cloud: rays from the pose to every map point in view,
+# with the near field (the settings before issue 11; the seen-point rays are tested apart)
+MAP_RAYS = RaycastConfig(rays_to=RayEnds.MAP, near_range_m=1.0, clear_max_height_m=0.7,
+                         report_max_height_m=0.7)
 
 
 def _planner(**kw) -> Planner:
-    return Planner(ExploreConfig(grid=SMALL, **kw))
+    return Planner(ExploreConfig(grid=SMALL, **{"raycast": MAP_RAYS, **kw}))
 
 
 def _brute_clearance_m(planner: Planner, x: float, y: float) -> float:
@@ -131,7 +136,7 @@ def test_dra_method_and_yaml_style_config() -> None:
     cfg = from_mapping(ExploreConfig, {
         "strategy": "nearest_frontier", "distance_method": "dra",
         "grid": {"width_cells": 60, "height_cells": 60, "origin_xy_m": [-3.0, -3.0]},
-        "frontier": {"clearance_m": 0.5},
+        "frontier": {"clearance_m": 0.5}, "raycast": {"rays_to": "map", "near_range_m": 1.0},
     })
     assert cfg.strategy is StrategyKind.NEAREST_FRONTIER
     assert cfg.distance_method is DistanceMethod.DRA
@@ -205,7 +210,7 @@ def _desk_room(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("mode", list(FreeSpaceMode))
 def test_a_low_desk_with_few_features_is_not_marked_free(mode: FreeSpaceMode) -> None:
     cloud, desk = _desk_room(np.random.default_rng(5))
-    planner = _planner(raycast=RaycastConfig(mode=mode))
+    planner = _planner(raycast=dataclasses.replace(MAP_RAYS, mode=mode))
     for x, yaw in ((-2.0, 0.0), (-1.5, 0.3), (-1.5, -0.3), (-0.5, 0.0)):
         planner.update(cloud, DronePose(x, 0.0, 1.0, yaw))
     free = planner.occupancy.known_free

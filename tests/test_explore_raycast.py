@@ -117,11 +117,13 @@ def test_point_ray_free_cells_exact_small_case() -> None:
     geo = GridGeometry(20, 5, 0.1, (0.0, 0.0))
     height = np.full(geo.shape, -np.inf)
     cam, end = (0.05, 0.25, 1.0), np.array([[1.05, 0.25, 0.0]])  # cell (2, 0) -> (2, 10)
-    rows, cols = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
+    rows, cols, z = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
     assert set(rows.tolist()) == {2} and cols.tolist() == [5, 6, 7, 8, 9]  # z_i = 1 - i/10
+    np.testing.assert_allclose(z, [0.5, 0.4, 0.3, 0.2, 0.1])  # the height it crossed each at
     height[2, 8] = 0.3  # something 0.3 m tall: the ray is at 0.2 m there and stops
-    rows, cols = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
+    rows, cols, _ = point_ray_free_cells(height, geo, cam, end, 0.5, 0.1, 1)
     assert cols.tolist() == [5, 6, 7]
     far = np.array([[3.05, 0.25, 0.0]])  # beyond the grid's edge at col 19: blocked there
-    rows, cols = point_ray_free_cells(np.full(geo.shape, -np.inf), geo, cam, far, 0.5, 0.1, 0)
+    rows, cols, _ = point_ray_free_cells(np.full(geo.shape, -np.inf), geo, cam, far, 0.5, 0.1,
+                                         0)
     assert cols.tolist() == list(range(15, 20))  # z_i = 1 - i/30 <= 0.5 from i = 15

@@ -74,7 +74,7 @@ def test_ffc_stops_at_obstacles_and_unknown_space() -> None:
     geo, obstacle = _room()
     obstacle[20:40, 33] = True  # a wall 0.3 m ahead: the ray cannot pass it
     unknown = np.zeros(geo.shape, dtype=bool)
-    unknown[31:, :] = True  # everything north of the drone is unknown
+    unknown[36:, :] = True  # everything 0.6 m north of the drone and beyond is unknown
     maps = planning_maps(geo, obstacle, unknown)
     masks = cell_masks(maps, CFG)
     found, _, _ = first_fitting_cells(maps, masks, (30, 30), np.array([0, 90]), 0.6)
@@ -82,6 +82,30 @@ def test_ffc_stops_at_obstacles_and_unknown_space() -> None:
     # the drone sits 0.3 m from the wall: it may back away along cells no closer than that
     found, r, c = first_fitting_cells(maps, masks, (30, 30), np.array([180]), 0.6)
     assert found[0] and (int(r[0]), int(c[0])) == (30, 21)  # first cell 1.2 m from the wall
+
+
+def test_targets_and_paths_keep_clear_of_unknown_space() -> None:
+    """Issue 11: unknown space may hide a featureless wall. A target is at least
+    ``unknown_clearance_m`` from it, a path ``path_unknown_clearance_m``."""
+    geo, obstacle = _room()
+    unknown = np.zeros(geo.shape, dtype=bool)
+    unknown[:, 45:] = True  # a plain wall somewhere past x = 4.5 m: never seen
+    maps = planning_maps(geo, obstacle, unknown)
+    found, r, c = first_fitting_cells(maps, cell_masks(maps, CFG), (30, 30), np.array([0]), 0.6,
+                                      CFG.path_unknown_clearance_m)
+    assert found[0] and int(r[0]) == 30
+    assert maps.dist_unk_m[r[0], c[0]] >= CFG.unknown_clearance_m
+    assert geo.centre_of(int(r[0]), int(c[0]))[0] <= 4.5 - CFG.unknown_clearance_m + 1e-9
+    # a cell that fits but lies behind a narrow gap closer than the path clearance: not reached
+    unknown[:29, 33:36] = unknown[32:, 33:36] = True  # a 0.3 m slot between unknown blocks
+    maps = planning_maps(geo, obstacle, unknown)
+    found, _, _ = first_fitting_cells(maps, cell_masks(maps, CFG), (30, 30), np.array([0]), 0.6,
+                                      CFG.path_unknown_clearance_m)
+    assert not found[0]
+    loose = TargetConfig(unknown_clearance_m=0.0, path_unknown_clearance_m=0.0)
+    found, _, _ = first_fitting_cells(maps, cell_masks(maps, loose), (30, 30), np.array([0]),
+                                      0.6, 0.0)
+    assert found[0]  # the same slot is flown through when unknown space is trusted
 
 
 @given(st.integers(0, 2**32 - 1))

@@ -35,6 +35,9 @@ from monoexplore.mission.state_machine import LandingReason, MissionEvent, Missi
 from monoexplore.mission.topics import mission_registry
 
 MS = 1_000_000
+# camera optical frame (z forward, x right, y down) looking along map x: R = [[0,0,1],[-1,0,0],
+# [0,-1,0]] as a quaternion (x, y, z, w)
+CAMERA_ALONG_X = (-0.5, 0.5, -0.5, 0.5)
 
 
 def nav(t_ns: int, battery: float = 90.0, state=FlightState.HOVERING) -> Navdata:
@@ -123,6 +126,13 @@ def status(t_ns) -> Event:
                   "has_pose": True, "events": []})
 
 
+def floor_cloud(half=2.8, n=29) -> np.ndarray:
+    """Textured floor: points on a 0.2 m lattice at z = 0."""
+    g = np.linspace(-half, half, n)
+    xx, yy = np.meshgrid(g, g)
+    return np.column_stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)])
+
+
 def box_room_cloud(half=3.0, n=60) -> np.ndarray:
     s = np.linspace(-half, half, n)
     pts = []
@@ -146,6 +156,11 @@ def test_exploration_node_answers_hovering_with_an_action_and_marks_avoiding():
         clock.set_ns((k + 1) * 250 * MS)
         bus.publish("/slam/status", status(clock.now_ns()))
         bus.publish("/ekf/pose", pose_msg(0.0, 0.0, clock.now_ns()))
+        # one frame's lines of sight: its camera (map frame, looking along x) and its points
+        h = Header(k, clock.now_ns(), "map")
+        bus.publish("/slam/view_origin", PoseStamped(h, (0.0, 0.0, 1.0), CAMERA_ALONG_X))
+        bus.publish("/slam/view_points", PointCloud(h, np.vstack([box_room_cloud(),
+                                                                  floor_cloud()])))
     bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))
     assert answers, [e.name for e in events]
     a = answers[-1]

@@ -19,10 +19,13 @@ import monoexplore.eval.report as report_mod
 from monoexplore.eval.metrics import EvaluationError, GridMetrics
 from monoexplore.eval.report import (
     ALL_KEYS,
+    EXTENSION_KEYS,
     REQUIRED_KEYS,
+    Collision,
     Outcome,
     ReportError,
     RunReport,
+    Surface,
     load_report,
     summarize,
     summary_markdown,
@@ -32,6 +35,8 @@ from monoexplore.eval.report import (
 )
 from monoexplore.messages import Header, OccupancyGrid
 from monoexplore.viz.map_figure import (
+    _collision_handle,
+    draw_collisions,
     draw_floorplan_map,
     figure_title,
     save_coverage_plot,
@@ -48,6 +53,10 @@ DESIGN_KEYS = (
     "ate_rmse_m", "scale_error", "slam_track_ms_p50", "planner_ms_p50", "keyframes",
     "map_points",
 )  # fmt: skip
+# Ours (docs/evaluation.md): always written, optional when reading.
+OUR_KEYS = ("collision_events", "stop_reason", "unscaled_flight_s", "peak_rss_mb", "ablation")
+WALL_HIT = {"t_s": 12.5, "position": [1.25, -0.5, 1.0], "surface": {"kind": "wall", "edge": 3},
+            "mission_state": "moving", "impact_speed_mps": 0.3, "crash": False}
 
 
 def make_report(**kw) -> RunReport:
@@ -65,9 +74,10 @@ def make_report(**kw) -> RunReport:
 
 
 # --- keys and round trip ----------------------------------------------------------------------
-def test_report_has_exactly_the_design_keys_plus_ablation():
+def test_report_has_exactly_the_design_keys_plus_ours():
     assert REQUIRED_KEYS == DESIGN_KEYS
-    assert (*DESIGN_KEYS, "ablation") == ALL_KEYS
+    assert EXTENSION_KEYS == OUR_KEYS
+    assert (*DESIGN_KEYS, *OUR_KEYS) == ALL_KEYS
 
 
 def test_json_round_trip_keeps_every_key(tmp_path):
@@ -80,6 +90,84 @@ def test_json_round_trip_keeps_every_key(tmp_path):
     assert data["ablation"] == "ground-truth perception"
     back = load_report(path)
     assert back == r and back.outcome is Outcome.COMPLETE
+
+
+def test_collision_events_stop_reason_and_costs_round_trip(tmp_path):
+    floor = {"t_s": 30.0, "position": [-2.0, 0.5, 0.06], "surface": {"kind": "floor"},
+             "mission_state": "landing", "impact_speed_mps": 3.5, "crash": False}
+    corner = {**WALL_HIT, "surface": {"kind": "unknown", "geom": "wall",
+                                      "candidates": ["col_wall_1", "col_wall_2"]}}
+    r = make_report(collisions=3, collision_events=[WALL_HIT, floor, corner],
+                    stop_reason="no_frontier_left", unscaled_flight_s=4.5, peak_rss_mb=812.5)
+    assert r.collision_events[0] == Collision(12.5, (1.25, -0.5, 1.0), Surface("wall", edge=3),
+                                              "moving", 0.3, False)  # fmt: skip
+    assert r.collision_events[2].surface.candidates == ("col_wall_1", "col_wall_2")
+    path = write_report(r, tmp_path / "report.json")
+    data = json.loads(path.read_text())
+    assert data["collision_events"] == [WALL_HIT, floor, corner]
+    assert (data["stop_reason"], data["unscaled_flight_s"], data["peak_rss_mb"]) == (
+        "no_frontier_left", 4.5, 812.5)
+    assert load_report(path) == r
+
+
+def test_an_older_report_without_our_keys_still_loads(tmp_path):
+    d = make_report().to_dict()
+    for k in OUR_KEYS:
+        del d[k]
+    (tmp_path / "report.json").write_text(json.dumps(d))
+    r = load_report(tmp_path / "report.json")
+    assert r.collision_events is None and r.stop_reason is None and r.peak_rss_mb is None
+
+
+@pytest.mark.parametrize(
+    ("events", "field", "message"),
+    [
+        ([WALL_HIT, WALL_HIT], "collision_events", "2 entries but collisions = 1"),
+        ([], "collision_events", "0 entries"),
+        ({"t_s": 1}, "collision_events", "expected a list"),
+        ([{**WALL_HIT, "surface": {"kind": "door"}}], "collision_events[0].surface.kind",
+         "not one of wall, obstacle"),
+        ([{**WALL_HIT, "surface": {"kind": "wall"}}], "collision_events[0].surface.edge",
+         "missing"),
+        ([{**WALL_HIT, "surface": {"kind": "obstacle", "index": -2}}],
+         "collision_events[0].surface.index", ">= 0"),
+        ([{**WALL_HIT, "surface": {"kind": "floor", "edge": 0}}],
+         "collision_events[0].surface.edge", "unknown key"),
+        ([{**WALL_HIT, "surface": {"kind": "unknown"}}], "collision_events[0].surface.geom",
+         "missing"),
+        ([{**WALL_HIT, "position": [1.0, math.inf, 1.0]}], "collision_events[0].position",
+         "finite"),
+        ([{**WALL_HIT, "position": [1.0, 2.0]}], "collision_events[0].position", r"\[x, y, z\]"),
+        ([{**WALL_HIT, "t_s": -1.0}], "collision_events[0].t_s", ">= 0"),
+        ([{**WALL_HIT, "mission_state": ""}], "collision_events[0].mission_state", "non-empty"),
+        ([{**WALL_HIT, "crash": 1}], "collision_events[0].crash", "true or false"),
+        ([{**WALL_HIT, "speed": 1}], "collision_events[0].speed", "unknown key"),
+        ([{k: v for k, v in WALL_HIT.items() if k != "t_s"}], "collision_events[0].t_s",
+         "missing"),
+    ],
+)  # fmt: skip
+def test_bad_collision_events_name_the_entry(events, field, message):
+    with pytest.raises(ReportError, match=message) as e:
+        make_report(collisions=1, collision_events=events)
+    assert e.value.field == field
+
+
+def test_a_collision_without_mission_state_or_speed_is_allowed():
+    hit = {k: v for k, v in WALL_HIT.items() if k not in ("impact_speed_mps", "crash")}
+    r = make_report(collisions=1, collision_events=[{**hit, "mission_state": None}])
+    assert r.collision_events[0].mission_state is None
+    assert r.collision_events[0].impact_speed_mps is None and not r.collision_events[0].crash
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [("stop_reason", "", "non-empty"), ("unscaled_flight_s", -1.0, ">= 0"),
+     ("peak_rss_mb", math.nan, "finite"), ("unscaled_flight_s", "3", "number")],
+)  # fmt: skip
+def test_bad_extension_values_name_the_key(key, value, message):
+    with pytest.raises(ReportError, match=message) as e:
+        make_report(**{key: value})
+    assert e.value.field == key
 
 
 def test_real_runs_write_a_null_ablation(tmp_path):
@@ -288,6 +376,9 @@ def test_map_and_coverage_figures_are_written(tmp_path):
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 300 and img.shape[1] > 400
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 20  # something is drawn
+    out = save_map_figure(ROOM, grid, path, (1.0, 1.0), math.pi / 2, tmp_path / "map.png",
+                          "with collisions", collisions_xy_map=np.array([[1.0, -2.0]]))
+    assert cv2.imread(str(out)) is not None
     cov = save_coverage_plot({"a": [(0, 0), (10, 0.5)], "b": [(0, 0), (5, 0.2)]},
                              tmp_path / "cov.png")  # fmt: skip
     assert cv2.imread(str(cov)) is not None
@@ -295,6 +386,18 @@ def test_map_and_coverage_figures_are_written(tmp_path):
     with pytest.raises(EvaluationError, match="path_xy_map"):
         save_map_figure(ROOM, grid, np.array([[0.0, math.nan]]), (1.0, 1.0), 0.0,
                         tmp_path / "bad.png", "bad")  # fmt: skip
+
+
+def test_collisions_are_numbered_red_crosses_and_in_the_legend():
+    fig = Figure()
+    ax = fig.add_subplot()
+    draw_collisions(ax, np.array([[1.0, -2.0], [0.5, 0.25]]))
+    assert [(line.get_marker(), line.get_color()) for line in ax.lines] == [("X", "red")] * 2
+    np.testing.assert_allclose(ax.lines[1].get_xydata(), [[0.5, 0.25]])
+    assert [t.get_text() for t in ax.texts] == ["0", "1"]  # the index in collision_events
+    assert "collision" in _collision_handle(2).get_label()
+    assert "collision_events" in _collision_handle(2).get_label()
+    assert _collision_handle(0).get_label() == "collisions: none"
 
 
 def test_title_carries_metrics_and_the_ablation():

@@ -3,9 +3,20 @@ atomically, loaded strictly; and the benchmark summary (median and worst per roo
 
 Every DESIGN §4 key is required and written; ``null`` only where the quantity does not exist
 (no estimated occupied cell -> no occupied precision; SLAM never initialised -> no ATE...).
-``ablation`` (our extension) names a non-default perception or control variant such as
-``"ground-truth perception"``; it is always written (``null`` for the real system) and runs
-with different ablations are never summarised together.
+Extension keys (ours; always written, optional when reading so older reports still load, and
+then ``null`` = not recorded):
+
+* ``collision_events``: one entry per counted contact (:class:`Collision`): flight time, true
+  position in the map frame, the room element touched (:class:`Surface`) and the mission state;
+  ``collisions == len(collision_events)``.
+* ``stop_reason``: why the mission stopped, in the mission's words (``no_frontier_left``,
+  ``battery_reserve``...; the outcome's value when the mission gives none).
+* ``unscaled_flight_s``: seconds flown toward exploration targets before the map's metric
+  scale was established (``null``: the mission does not measure it).
+* ``peak_rss_mb``: peak resident memory of the job (the process plus its finished children).
+* ``ablation`` names a non-default perception or control variant such as
+  ``"ground-truth perception"`` (``null`` for the real system); runs with different ablations
+  are never summarised together.
 """
 
 from __future__ import annotations
@@ -50,6 +61,98 @@ class Outcome(enum.StrEnum):
     ABORTED = "aborted"
 
 
+SURFACE_KINDS = ("wall", "obstacle", "floor", "ceiling", "unknown")
+_SURFACE_KEYS = {"wall": "edge", "obstacle": "index", "unknown": "geom"}  # kind -> its detail
+
+
+@dataclass(frozen=True)
+class Surface:
+    """What a collision touched: outline edge ``edge`` (``wall``), the room's obstacle
+    ``index`` (``obstacle``), ``floor``, ``ceiling``, or ``unknown`` with the simulator's
+    ``geom`` name (and the ``candidates`` it could not choose between, if any)."""
+
+    kind: str
+    edge: int | None = None
+    index: int | None = None
+    geom: str | None = None
+    candidates: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"kind": self.kind}
+        detail = _SURFACE_KEYS.get(self.kind)
+        if detail is not None:
+            d[detail] = getattr(self, detail)
+        if self.candidates:
+            d["candidates"] = list(self.candidates)
+        return d
+
+    @classmethod
+    def parse(cls, name: str, value: Any) -> Surface:
+        if isinstance(value, Surface):
+            value = value.to_dict()
+        if not isinstance(value, Mapping):
+            raise ReportError(name, f"expected an object with a 'kind', got {value!r}")
+        kind = value.get("kind")
+        if kind not in SURFACE_KINDS:
+            raise ReportError(f"{name}.kind", f"{kind!r} is not one of {', '.join(SURFACE_KINDS)}")
+        detail = _SURFACE_KEYS.get(kind)
+        required = {"kind"} | ({detail} if detail else set())
+        allowed = required | ({"candidates"} if kind == "unknown" else set())
+        _check_keys(name, value, allowed, required)
+        if detail is None:
+            return cls(kind)
+        if detail == "geom":
+            cands = _as_list(f"{name}.candidates", value.get("candidates", []))
+            return cls(kind, geom=_check_text(f"{name}.geom", value["geom"]),
+                       candidates=tuple(_check_text(f"{name}.candidates", c) for c in cands))
+        return cls(kind, **{detail: _check_count(f"{name}.{detail}", value[detail])})
+
+
+@dataclass(frozen=True)
+class Collision:
+    """One counted contact (``collision_events`` entry). ``t_s``: flight time since take-off;
+    ``position``: the true hull centre, map frame (DESIGN §1), m; ``mission_state``: the
+    mission's state when it happened (``null`` if never sampled); ``impact_speed_mps``: the
+    speed into the surface; ``crash``: the impact ended the flight."""
+
+    t_s: float
+    position: tuple[float, float, float]
+    surface: Surface
+    mission_state: str | None
+    impact_speed_mps: float | None = None
+    crash: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_s": self.t_s, "position": list(self.position),
+                "surface": self.surface.to_dict(), "mission_state": self.mission_state,
+                "impact_speed_mps": self.impact_speed_mps, "crash": self.crash}  # fmt: skip
+
+    @classmethod
+    def parse(cls, name: str, value: Any) -> Collision:
+        if isinstance(value, Collision):
+            value = value.to_dict()
+        if not isinstance(value, Mapping):
+            raise ReportError(name, f"expected an object, got {value!r}")
+        _check_keys(name, value, _COLLISION_KEYS, _COLLISION_REQUIRED)
+        speed = value.get("impact_speed_mps")
+        crash = value.get("crash", False)
+        if not isinstance(crash, bool):
+            raise ReportError(f"{name}.crash", f"expected true or false, got {crash!r}")
+        state = value["mission_state"]
+        return cls(
+            t_s=_check_number(f"{name}.t_s", value["t_s"], False),
+            position=_as_point(f"{name}.position", value["position"]),
+            surface=Surface.parse(f"{name}.surface", value["surface"]),
+            mission_state=None if state is None else _check_text(f"{name}.mission_state", state),
+            impact_speed_mps=None if speed is None else _check_number(
+                f"{name}.impact_speed_mps", speed, False),
+            crash=crash)  # fmt: skip
+
+
+_COLLISION_KEYS = {"t_s", "position", "surface", "mission_state", "impact_speed_mps", "crash"}
+_COLLISION_REQUIRED = {"t_s", "position", "surface", "mission_state"}
+
+
 @dataclass(frozen=True)
 class RunReport:
     """DESIGN §4, key for key (plus ``ablation``). Validated on construction."""
@@ -77,6 +180,10 @@ class RunReport:
     planner_ms_p50: float | None
     keyframes: int
     map_points: int
+    collision_events: tuple[Collision, ...] | None = None
+    stop_reason: str | None = None
+    unscaled_flight_s: float | None = None
+    peak_rss_mb: float | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
@@ -84,17 +191,24 @@ class RunReport:
             object.__setattr__(self, f.name, _check_field(f.name, getattr(self, f.name)))
         if self.recoveries > self.tracking_losses:
             raise ReportError("recoveries", f"{self.recoveries} > tracking_losses")
+        events = self.collision_events
+        if events is not None and len(events) != self.collisions:
+            raise ReportError("collision_events",
+                              f"{len(events)} entries but collisions = {self.collisions}")
         _check_curve(self.coverage_curve, self.flight_time_s)
 
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["outcome"] = str(self.outcome)
         d["coverage_curve"] = [list(p) for p in self.coverage_curve]
+        events = self.collision_events
+        d["collision_events"] = None if events is None else [e.to_dict() for e in events]
         return d
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> RunReport:
-        """Strict: every DESIGN §4 key present, no unknown key, values checked."""
+        """Strict: every DESIGN §4 key present, no unknown key, values checked (the extension
+        keys may be missing: a report written before they existed)."""
         if not isinstance(data, Mapping):
             got = type(data).__name__
             raise ReportError("<root>", f"expected a JSON object, got {got}", source)
@@ -111,7 +225,9 @@ class RunReport:
 
 
 ALL_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RunReport))
-REQUIRED_KEYS: tuple[str, ...] = tuple(k for k in ALL_KEYS if k != "ablation")
+REQUIRED_KEYS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(RunReport) if f.default is dataclasses.MISSING)
+EXTENSION_KEYS: tuple[str, ...] = tuple(k for k in ALL_KEYS if k not in REQUIRED_KEYS)
 _HINTS = typing.get_type_hints(RunReport)
 _UNIT_INTERVAL = {"coverage", "free_precision", "occupied_precision", "occupied_recall"}
 
@@ -120,6 +236,9 @@ def _check_field(name: str, value: Any) -> Any:
     """One key's value, type- and range-checked (ints are not bools, floats are finite)."""
     if name == "coverage_curve":
         return _as_curve(name, value)
+    if name == "collision_events":
+        return None if value is None else tuple(
+            Collision.parse(f"{name}[{i}]", e) for i, e in enumerate(_as_list(name, value)))
     hint = _HINTS[name]
     nullable = typing.get_origin(hint) in (typing.Union, types.UnionType)
     base = next(a for a in typing.get_args(hint) if a is not type(None)) if nullable else hint
@@ -134,18 +253,53 @@ def _check_field(name: str, value: Any) -> Any:
             allowed = ", ".join(str(o) for o in Outcome)
             raise ReportError(name, f"{value!r} is not one of {allowed}") from None
     if base is str:
-        if not isinstance(value, str) or not value:
-            raise ReportError(name, f"expected a non-empty string, got {value!r}")
-        return value
+        return _check_text(name, value)
     if base is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ReportError(name, f"expected an integer, got {value!r}")
-        if value < 0:
-            raise ReportError(name, f"must be >= 0, got {value}")
-        return value
+        return _check_count(name, value)
     if base is float:
         return _check_number(name, value, unit=name in _UNIT_INTERVAL)
     raise AssertionError(f"RunReport.{name}: no check for {hint}")  # a new key needs one
+
+
+def _check_text(name: str, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise ReportError(name, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _check_count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ReportError(name, f"expected an integer, got {value!r}")
+    if value < 0:
+        raise ReportError(name, f"must be >= 0, got {value}")
+    return value
+
+
+def _as_list(name: str, value: Any) -> list[Any] | tuple[Any, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise ReportError(name, f"expected a list, got {value!r}")
+    return value
+
+
+def _check_keys(name: str, value: Mapping[str, Any], allowed: set[str], required: set[str]
+                ) -> None:
+    missing = sorted(required - set(value))
+    if missing:
+        raise ReportError(f"{name}.{missing[0]}", "missing")
+    unknown = sorted(set(value) - allowed)
+    if unknown:
+        raise ReportError(f"{name}.{unknown[0]}", f"unknown key(s): {', '.join(unknown)}")
+
+
+def _as_point(name: str, value: Any) -> tuple[float, float, float]:
+    """Three finite numbers (a position: negative is fine)."""
+    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        for v in value)
+    if not ok:
+        raise ReportError(name, f"expected [x, y, z], three finite numbers, got {value!r}")
+    x, y, z = (float(v) for v in value)
+    return (x, y, z)
 
 
 def _check_number(name: str, value: Any, unit: bool) -> float:
@@ -244,6 +398,7 @@ SUMMARY_METRICS: dict[str, Better] = {
     "recoveries": Better.HIGHER,
     "ate_rmse_m": Better.LOWER,
     "scale_error": Better.LOWER,
+    "unscaled_flight_s": Better.LOWER,
     "flight_time_s": Better.LOWER,
     "path_length_m": Better.LOWER,
     "wall_time_s": Better.LOWER,
@@ -252,10 +407,12 @@ SUMMARY_METRICS: dict[str, Better] = {
     "planner_ms_p50": Better.LOWER,
     "keyframes": Better.LOWER,
     "map_points": Better.LOWER,
+    "peak_rss_mb": Better.LOWER,
 }
 TABLE_COLUMNS = (
     "coverage", "free_precision", "occupied_precision", "occupied_recall", "collisions",
-    "min_clearance_m", "tracking_losses", "ate_rmse_m", "scale_error", "flight_time_s",
+    "min_clearance_m", "tracking_losses", "ate_rmse_m", "scale_error", "unscaled_flight_s",
+    "flight_time_s",
 )  # fmt: skip
 
 
@@ -353,14 +510,18 @@ def write_summary(groups: list[GroupSummary], out_dir: str | Path) -> tuple[Path
 
 __all__ = [
     "ALL_KEYS",
+    "EXTENSION_KEYS",
     "REQUIRED_KEYS",
     "SUMMARY_METRICS",
+    "SURFACE_KINDS",
     "Better",
+    "Collision",
     "GroupSummary",
     "MetricSummary",
     "Outcome",
     "ReportError",
     "RunReport",
+    "Surface",
     "atomic_write",
     "find_reports",
     "load_report",

@@ -31,6 +31,13 @@ class FreeSpaceMode(enum.StrEnum):
     FOV_RAYS = "fov_rays"  # thesis §5.2.2 as printed: 2-D rays to the first obstacle cell
 
 
+class RayEnds(enum.StrEnum):
+    """Where point rays end (``raycast.rays_to``; see ``docs/explore.md``)."""
+
+    SEEN = "seen"  # (ours, default, issue 11) the points the camera measured in that frame
+    MAP = "map"  # every map point in the view wedge, seen from this pose or not
+
+
 class DistanceMethod(enum.StrEnum):
     """Distance transform used by the planner (both are kept; see ``distance.py``)."""
 
@@ -66,14 +73,15 @@ class CloudFilterConfig:
 class GridConfig:
     """The occupancy grid (``nav_msgs/OccupancyGrid`` semantics, rows = y, cols = x).
 
-    The default covers 20 m x 20 m centred on the take-off point, so any room up to 10 m
-    across fits whatever the take-off position inside it.
+    The default (ours) covers 34 m x 34 m centred on the take-off point, so any room up to
+    16 m across (the largest the room generator draws: no two points of the floor further
+    apart) fits whatever the take-off position inside it, with 1 m to spare.
     """
 
     resolution_m: float = 0.1  # (ours) the thesis does not state its cell size
-    width_cells: int = 200
-    height_cells: int = 200
-    origin_xy_m: tuple[float, float] = (-10.0, -10.0)  # map-frame corner of cell (0, 0)
+    width_cells: int = 340
+    height_cells: int = 340
+    origin_xy_m: tuple[float, float] = (-17.0, -17.0)  # map-frame corner of cell (0, 0)
     density_probabilities: tuple[float, ...] = (0.1, 0.4, 0.7, 1.0)  # eq. 5.3: 1, 2, 3, >3 pts
     occupied_threshold: float = 1.0 / 3.0  # thesis: obstacle if probability > 1/3
 
@@ -101,16 +109,24 @@ class RaycastConfig:
     """
 
     mode: FreeSpaceMode = FreeSpaceMode.POINT_RAYS
+    rays_to: RayEnds = RayEnds.SEEN
     fov_deg: float = 80.0  # thesis: 40 deg left to 40 deg right
     ray_step_deg: float = 1.0  # thesis: one ray per degree (fov_rays)
     max_range_m: float | None = None  # thesis: rays run to the end of the grid
-    clear_max_height_m: float = 0.7  # (ours) a ray proves a cell empty only below this height
+    # (ours) a ray this low proves a cell navigable at the ~1.1 m cruise height (hull bottom
+    # 1.04 m): nothing there reaches within 0.14 m of it
+    clear_max_height_m: float = 0.9
+    # (ours, issue 11) a ray this low proves a cell empty down to the floor: only such cells
+    # are published free (low plain furniture, 0.3 m and up, is never reported free)
+    report_max_height_m: float = 0.25
     vertical_half_fov_deg: float = 30.0  # (ours) camera 25.7 deg + pitch; points outside unseen
     floor_min_m: float = -0.3  # (ours) lowest map point used as a ray end (floor noise)
     block_margin_m: float = 0.1  # (ours) a ray stops below a cell's point height + this
     block_dilation_cells: int = 1  # (ours) point heights spread to 8-neighbours (gaps in faces)
     end_margin_cells: int = 2  # (ours) the last cells before a ray's map point stay unknown
-    near_range_m: float = 1.0  # (ours) thesis 2-D rays, stopped by any point, this far
+    # (ours) thesis 2-D rays, stopped by any point, this far; 0 (issue 11): they assumed free
+    # space a plain counter stood in, and the drone flew into it
+    near_range_m: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -118,9 +134,18 @@ class RaycastConfig:
         except ValueError:
             modes = ", ".join(m.value for m in FreeSpaceMode)
             raise ConfigError(f"raycast.mode must be one of {modes}, got {self.mode!r}") from None
+        try:
+            object.__setattr__(self, "rays_to", RayEnds(self.rays_to))
+        except ValueError:
+            ends = ", ".join(m.value for m in RayEnds)
+            raise ConfigError(f"raycast.rays_to must be one of {ends}, got {self.rays_to!r}"
+                              ) from None
         _positive("raycast.fov_deg", self.fov_deg)
         _positive("raycast.ray_step_deg", self.ray_step_deg)
         _positive("raycast.clear_max_height_m", self.clear_max_height_m)
+        _positive("raycast.report_max_height_m", self.report_max_height_m)
+        if self.report_max_height_m > self.clear_max_height_m:
+            raise ConfigError("raycast.report_max_height_m must not exceed clear_max_height_m")
         _positive("raycast.vertical_half_fov_deg", self.vertical_half_fov_deg)
         if not (math.isfinite(self.near_range_m) and self.near_range_m >= 0):
             raise ConfigError(f"raycast.near_range_m must be >= 0, got {self.near_range_m}")
@@ -162,6 +187,11 @@ class TargetConfig:
     fallback_yaw_offset_deg: float = 45.0  # thesis: current orientation +- pi/4
     utility_epsilon_m3: float = 1.25e-4  # (ours) floor of |d_obj * d_unk^2| in eq. 5.6
     forward_half_angle_deg: float = 45.0  # (ours) FORWARD if the move is within this of yaw
+    # (ours, issue 11) unknown space may hide a featureless wall or plain furniture: a target
+    # keeps this far from it, and a path this far (or as far as the drone already is)
+    unknown_clearance_m: float = 0.5
+    path_unknown_clearance_m: float = 0.35
+    frontier_fallback: bool = True  # (ours) no FFC target: fly to the nearest frontier
 
     def __post_init__(self) -> None:
         for name in ("safety_distance_m", "fov_sector_deg", "forward_sector_deg",
@@ -171,6 +201,10 @@ class TargetConfig:
             raise ConfigError("targets: need fov_sector_deg <= forward_sector_deg <= 360")
         if self.path_clearance_m > self.safety_distance_m:
             raise ConfigError("targets.path_clearance_m must not exceed safety_distance_m")
+        for name in ("unknown_clearance_m", "path_unknown_clearance_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"targets.{name} must be a number >= 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -208,10 +242,18 @@ class FrontierConfig:
 
     min_frontier_size_m: float = 0.65  # thesis: about the drone width (0.52 m) + 10-15 cm
     clearance_m: float = 1.2  # path and target clearance; the planner's safety distance
+    # (ours, issue 11) an unknown cell looked at from within look_range_m this many times
+    # without turning free or occupied shows nothing to map (a plain wall): no frontier
+    look_range_m: float = 2.5
+    retire_looks: int = 15
 
     def __post_init__(self) -> None:
         _positive("frontier.min_frontier_size_m", self.min_frontier_size_m)
         _positive("frontier.clearance_m", self.clearance_m)
+        _positive("frontier.look_range_m", self.look_range_m)
+        if not isinstance(self.retire_looks, int) or self.retire_looks < 1:
+            raise ConfigError(f"frontier.retire_looks must be an integer >= 1, "
+                              f"got {self.retire_looks!r}")
 
 
 @dataclass(frozen=True, slots=True)

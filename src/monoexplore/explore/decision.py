@@ -116,7 +116,9 @@ def decide_frontier(
     start = maps.geometry.cell_of(pose.x, pose.y)
     if not maps.geometry.inside(*start):
         return hover(pose)
-    plan = nearest_frontier(maps, unknown, start, cfg.frontier)
+    t = cfg.targets
+    plan = nearest_frontier(maps, unknown, start, cfg.frontier, t.unknown_clearance_m,
+                            t.path_unknown_clearance_m)
     if plan is None:
         return hover(pose)
     path = np.array([maps.geometry.centre_of(r, c) for r, c in plan.path_cells]).reshape(-1, 2)

@@ -89,17 +89,30 @@ def look_towards_unknown(unknown: np.ndarray, row: int, col: int) -> int:
 
 
 def nearest_frontier(
-    maps: PlanningMaps, unknown: np.ndarray, start: tuple[int, int], cfg: FrontierConfig
+    maps: PlanningMaps, unknown: np.ndarray, start: tuple[int, int], cfg: FrontierConfig,
+    unknown_clearance_m: float = 0.0, path_unknown_clearance_m: float = 0.0,
 ) -> FrontierPlan | None:
-    """The nearest (by path length) reachable cell of a large-enough frontier region."""
+    """The nearest (by path length) reachable cell of a large-enough frontier region.
+
+    ``unknown`` is the unknown space worth looking at (frontier cells border it); the
+    clearances from unknown space are measured against ``maps.dist_unk_m`` (all unknown
+    space: it may hide a featureless surface). With ``unknown_clearance_m`` > 0 the goal is
+    not the frontier cell itself but the nearest safe cell within ``unknown_clearance_m`` +
+    0.3 m of one, that far from the unknown (issue 11)."""
     geo = maps.geometry
-    safe = (maps.known_free | maps.visited) & ~maps.obstacle & (maps.dist_obj_m >= cfg.clearance_m)
-    trav = safe.copy()
-    trav[start] = True  # the drone may start from a cell that is no longer safe
+    free = (maps.known_free | maps.visited) & ~maps.obstacle
+    safe = free & (maps.dist_obj_m >= cfg.clearance_m)
+    # the path keeps the clearances, or (a drone left too close by a map change) at least the
+    # ones it has now, so it can always back away (the FFC rays' rule)
+    trav = free & (maps.dist_obj_m >= min(cfg.clearance_m, maps.dist_obj_m[start]))
+    if path_unknown_clearance_m > 0:
+        trav &= maps.dist_unk_m >= min(path_unknown_clearance_m, maps.dist_unk_m[start])
+    trav[start] = True
     min_cells = math.ceil(cfg.min_frontier_size_m / geo.resolution_m - 1e-9)
     front = frontier_cells(maps.known_free, unknown) & ~maps.visited & ~maps.no_explore
     labels, n_regions = frontier_regions(front, min_cells)
-    goal = (labels > 0) & safe
+    goal = _goal_cells(labels > 0, safe & trav, maps.dist_unk_m, unknown_clearance_m,
+                       geo.resolution_m)
     if not goal.any():
         return None
     s = start[0] * geo.width + start[1]
@@ -110,5 +123,27 @@ def nearest_frontier(
     if not np.isfinite(dist[t]):
         return None
     row, col = divmod(t, geo.width)
+    look = look_at_frontier(labels > 0, unknown, row, col)
     return FrontierPlan(row, col, path_to(pred, t, geo.width), float(dist[t]) * geo.resolution_m,
-                        look_towards_unknown(unknown, row, col), n_regions)
+                        look, n_regions)
+
+
+def _goal_cells(front: np.ndarray, safe: np.ndarray, dist_unk_m: np.ndarray,
+                unknown_clearance_m: float, resolution_m: float) -> np.ndarray:
+    """Safe cells on a frontier, or (with a clearance) within clearance + 0.3 m of one and at
+    least the clearance from unknown space."""
+    if unknown_clearance_m <= 0:
+        return front & safe
+    reach = math.ceil((unknown_clearance_m + 0.3) / resolution_m)
+    near = ndimage.binary_dilation(front, structure=_EIGHT, iterations=reach)
+    return near & safe & (dist_unk_m >= unknown_clearance_m)
+
+
+def look_at_frontier(front: np.ndarray, unknown: np.ndarray, row: int, col: int) -> int:
+    """Heading (deg) from cell (row, col) to the nearest frontier cell's unknown side (the
+    frontier cell itself: look towards its unknown neighbours)."""
+    if front[row, col]:
+        return look_towards_unknown(unknown, row, col)
+    _, (ir, ic) = ndimage.distance_transform_edt(~front, return_indices=True)
+    fr, fc = int(ir[row, col]), int(ic[row, col])
+    return round(math.degrees(math.atan2(fr - row, fc - col))) % 360

@@ -72,7 +72,9 @@ class OccupancyMap:
         self.raycast = raycast
         self.geometry = GridGeometry.from_config(grid)
         self.counts = np.zeros(self.geometry.shape, dtype=np.int32)
-        self.free = np.zeros(self.geometry.shape, dtype=bool)
+        self.free = np.zeros(self.geometry.shape, dtype=bool)  # navigable: nothing tall
+        self.floor_proven = np.zeros(self.geometry.shape, dtype=bool)  # nothing above the floor
+        self.looks = np.zeros(self.geometry.shape, dtype=np.uint16)  # close views of a cell
         self.points = np.zeros((0, 3))
         self.ray_points = np.zeros((0, 3))
         self.point_height = np.full(self.geometry.shape, -np.inf)
@@ -108,8 +110,15 @@ class OccupancyMap:
         """``nav_msgs/OccupancyGrid`` values (H, W) int8: 0-100 occupancy, -1 unknown."""
         prob = density_probability(self.counts, self.cfg.density_probabilities)
         out = np.rint(prob * 100).astype(np.int8)
-        out[self.unknown] = UNKNOWN
+        out[self.unreported] = UNKNOWN
         return out
+
+    @property
+    def unreported(self) -> np.ndarray:
+        """Cells the published grid calls unknown: not an obstacle and not proven empty down to
+        ``raycast.report_max_height_m`` (issue 11: low plain furniture is never reported free,
+        though the drone may fly over it)."""
+        return ~self.floor_proven & ~self._obstacle
 
     def to_msg(self, header: Header) -> OccupancyGrid:
         g = self.geometry
@@ -134,16 +143,21 @@ class OccupancyMap:
         self.version += changed
         return changed
 
-    def integrate_view(self, pose: DronePose) -> bool:
+    def integrate_view(self, pose: DronePose, seen: np.ndarray | None = None) -> bool:
         """Ray-cast the camera's field of view from ``pose`` (``raycast.mode``); True if new
-        cells became free. A pose outside the grid gives nothing."""
+        cells became free. A pose outside the grid gives nothing. ``seen``: the points this
+        camera measured (point rays end only there: true lines of sight, issue 11); without
+        it, point rays run to every map point in the view wedge."""
         start = self.geometry.cell_of(pose.x, pose.y)
         if not self.geometry.inside(*start):
             return False
         if self.raycast.mode is FreeSpaceMode.FOV_RAYS:
             fr, fc = self._fov_ray_cells(pose, start, self._obstacle, self._max_cells())
+            self.floor_proven[fr, fc] = True  # the thesis's rays: free is free
         else:
-            fr, fc = self._point_ray_cells(pose)
+            fr, fc, z = self._point_ray_cells(pose, seen)
+            low = z <= self.raycast.report_max_height_m
+            self.floor_proven[fr[low], fc[low]] = True
             if self.raycast.near_range_m > 0:
                 nr, nc = self._fov_ray_cells(pose, start, np.isfinite(self.point_height)
                                              | self._obstacle, self._near_cells())
@@ -152,6 +166,19 @@ class OccupancyMap:
         self.free[fr, fc] = True
         self.version += changed
         return changed
+
+    def count_looks(self, pose: DronePose, range_m: float) -> None:
+        """(ours, issue 11) Every cell on the thesis's 81 rays within ``range_m``, up to the
+        first obstacle, was in close view once more: an unknown cell looked at often without
+        becoming free or occupied shows nothing to map (a plain surface)."""
+        start = self.geometry.cell_of(pose.x, pose.y)
+        if not self.geometry.inside(*start):
+            return
+        n = int(range_m / self.geometry.resolution_m)
+        fr, fc = self._fov_ray_cells(pose, start, self._obstacle, n)
+        cells = np.unique(fr * self.geometry.width + fc)
+        flat = self.looks.reshape(-1)
+        flat[cells] = np.minimum(flat[cells].astype(np.int64) + 1, 65535).astype(np.uint16)
 
     def _fov_ray_cells(self, pose: DronePose, start: tuple[int, int], obstacle: np.ndarray,
                        max_free_cells: int | None):
@@ -166,14 +193,15 @@ class OccupancyMap:
     def _near_cells(self) -> int:
         return int(self.raycast.near_range_m / self.geometry.resolution_m)
 
-    def _point_ray_cells(self, pose: DronePose):
+    def _point_ray_cells(self, pose: DronePose, seen: np.ndarray | None = None):
         """Ours: 3-D rays from the camera to the low map points in view (see raycast.py)."""
         rc, cam = self.raycast, (pose.x, pose.y, pose.z)
-        pts = self.ray_points[self.ray_points[:, 2] <= rc.clear_max_height_m]
+        ends = self.ray_points if seen is None else np.asarray(seen, dtype=float).reshape(-1, 3)
+        pts = ends[(ends[:, 2] <= rc.clear_max_height_m) & (ends[:, 2] >= rc.floor_min_m)]
         pts = pts[points_in_view(pts, cam, pose.yaw, rc.fov_deg / 2, rc.vertical_half_fov_deg,
                                  rc.max_range_m)]
         if len(pts) == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
         return point_ray_free_cells(self.point_height, self.geometry, cam, pts,
                                     rc.clear_max_height_m, rc.block_margin_m,
                                     rc.end_margin_cells)
@@ -186,6 +214,8 @@ class OccupancyMap:
     def rescale(self, fixed: tuple[float, float, float], factor: float) -> None:
         """§5.2.4: move the free layer and the stored cloud about the fixed point."""
         self.free = rescale_layer(self.free, self.geometry, fixed[:2], factor)
+        self.floor_proven = rescale_layer(self.floor_proven, self.geometry, fixed[:2], factor)
+        self.looks = rescale_layer(self.looks, self.geometry, fixed[:2], factor)
         self.set_points(rescale_points(self.points, fixed, factor),
                         rescale_points(self.ray_points, fixed, factor))
         self.version += 1

@@ -14,7 +14,7 @@ import numpy as np
 
 from monoexplore.errors import SensorError
 from monoexplore.explore.cloud_filter import filter_cloud_layers
-from monoexplore.explore.config import ExploreConfig, StrategyKind
+from monoexplore.explore.config import ExploreConfig, RayEnds, StrategyKind
 from monoexplore.explore.decision import (
     Decision,
     DecisionKind,
@@ -61,12 +61,15 @@ class Planner:
         self.decision_ms: list[float] = []
 
     # --- inputs -------------------------------------------------------------------------------
-    def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None) -> bool:
-        """New map points (the whole current SLAM map, map frame) and/or a new fused pose.
+    def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
+               seen: CloudLike | None = None) -> bool:
+        """New map points (the whole current SLAM map, map frame) and/or a new pose.
 
-        The cloud is filtered (§5.2.2) and replaces the obstacle layer; the pose adds the free
-        cells seen over the camera's field of view and the visited square. True if the
-        occupancy grid changed.
+        The cloud is filtered (§5.2.2) and replaces the obstacle layer. A pose with ``seen``
+        is a camera pose and the points that frame measured: rays to them add free cells (and
+        close looks). A pose alone is the drone's fused pose: its visited square -- and, with
+        ``raycast.rays_to: map``, rays to every map point in view. True if the occupancy grid
+        changed.
         """
         with self._lock:
             changed = False
@@ -74,9 +77,19 @@ class Planner:
                 changed |= self._set_cloud(cloud)
             if pose is not None:
                 p = as_pose(pose)
-                changed |= self.occupancy.integrate_view(p)
-                self.visited.mark(p)
+                if seen is not None:
+                    pts = np.asarray(seen.points if isinstance(seen, PointCloud) else seen)
+                    changed |= self._view(p, pts)
+                else:
+                    self.visited.mark(p)
+                    if self.config.raycast.rays_to is RayEnds.MAP:
+                        changed |= self._view(p, None)
             return changed
+
+    def _view(self, p: DronePose, seen: np.ndarray | None) -> bool:
+        changed = self.occupancy.integrate_view(p, seen)
+        self.occupancy.count_looks(p, self.config.frontier.look_range_m)
+        return changed
 
     def _set_cloud(self, cloud: CloudLike) -> bool:
         """Filter and grid a new SLAM map; an unchanged map is not filtered again."""
@@ -129,12 +142,22 @@ class Planner:
             self.last_decision = decision
             return decision
 
+    def worth_looking_at(self) -> np.ndarray:
+        """Unknown cells not yet looked at closely ``frontier.retire_looks`` times: frontiers
+        border these; a plain wall, looked at and still unknown, stops being one."""
+        occ = self.occupancy
+        return occ.unknown & (occ.looks < self.config.frontier.retire_looks)
+
     def _plan(self, p: DronePose) -> Decision:
         kind = self.config.strategy
         if kind is StrategyKind.DYNAMIC:
-            return decide_dynamic(self.maps(), p, self.config)
+            maps = self.maps()
+            d = decide_dynamic(maps, p, self.config)
+            if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
+                d = decide_frontier(maps, self.worth_looking_at(), p, self.config)
+            return d
         if kind is StrategyKind.NEAREST_FRONTIER:
-            return decide_frontier(self.maps(), self.occupancy.unknown, p, self.config)
+            return decide_frontier(self.maps(), self.worth_looking_at(), p, self.config)
         if self._static is None:
             self._static = StaticPlan(kind, p, self.config.static)
         wp = self._static.next()

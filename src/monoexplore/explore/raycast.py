@@ -226,8 +226,9 @@ def point_ray_free_cells(
     clear_max_height_m: float,
     block_margin_m: float,
     end_margin_cells: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Cells the 3-D segments camera -> ``ends_xyz`` prove empty (our extension of §5.2.2).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cells the 3-D segments camera -> ``ends_xyz`` prove empty (our extension of §5.2.2),
+    and the height at which the segment crossed each (nothing taller stands there).
 
     Along segment k the height is z_i = z_c + (i / n_k)(z_k - z_c) at Bresenham cell i. The
     segment stops at the first inner cell where it runs below ``point_height`` (the highest map
@@ -248,4 +249,4 @@ def point_ray_free_cells(
     hit, first = first_true(blocked)
     stop = np.where(hit, first, rows.shape[1])[:, None]
     free = (i < stop) & (z <= clear_max_height_m) & (i <= (n - end_margin_cells)[:, None])
-    return rows[free], cols[free]
+    return rows[free], cols[free], z[free]

@@ -90,7 +90,7 @@ def cell_masks(maps: PlanningMaps, cfg: TargetConfig) -> tuple[np.ndarray, np.nd
     """
     blocked = maps.obstacle
     fits = ~maps.visited & (maps.dist_obj_m >= cfg.safety_distance_m) & ~maps.no_explore
-    fits &= ~maps.obstacle
+    fits &= ~maps.obstacle & (maps.dist_unk_m >= cfg.unknown_clearance_m)
     if cfg.require_known_free:
         blocked = blocked | (~maps.known_free & ~maps.visited)
         fits &= maps.known_free
@@ -99,13 +99,16 @@ def cell_masks(maps: PlanningMaps, cfg: TargetConfig) -> tuple[np.ndarray, np.nd
 
 def path_blocked(
     maps: PlanningMaps, blocked_cell: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-    inside: np.ndarray, clearance_m: float,
+    inside: np.ndarray, clearance_m: float, unknown_clearance_m: float = 0.0,
 ) -> np.ndarray:
     """Ray cells the drone may not fly through: outside, blocked, or closer to an object than
-    ``clearance_m`` -- or than the start cell already is, so a drone left too close by a map
-    change can still back away. The start cell itself never blocks."""
-    start_clear = maps.dist_obj_m[rows[0, 0], cols[0, 0]]
-    near = maps.dist_obj_m[rows, cols] < min(clearance_m, start_clear)
+    ``clearance_m`` (to unknown space than ``unknown_clearance_m``) -- or than the start cell
+    already is, so a drone left too close by a map change can still back away. The start
+    cell itself never blocks."""
+    r0, c0 = rows[0, 0], cols[0, 0]
+    near = maps.dist_obj_m[rows, cols] < min(clearance_m, maps.dist_obj_m[r0, c0])
+    if unknown_clearance_m > 0:
+        near |= maps.dist_unk_m[rows, cols] < min(unknown_clearance_m, maps.dist_unk_m[r0, c0])
     blocked = ~inside | blocked_cell[rows, cols] | near
     blocked[:, 0] = ~inside[:, 0]
     return blocked
@@ -117,6 +120,7 @@ def first_fitting_cells(
     start: tuple[int, int],
     dirs: np.ndarray,
     clearance_m: float,
+    unknown_clearance_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """FFC: per ray, the nearest fitting cell before the ray is blocked or leaves the grid.
 
@@ -124,7 +128,8 @@ def first_fitting_cells(
     """
     blocked_cell, fits_cell = masks
     rows, cols, inside = ray_cells(maps.table, maps.geometry, start, dirs)
-    blocked = path_blocked(maps, blocked_cell, rows, cols, inside, clearance_m)
+    blocked = path_blocked(maps, blocked_cell, rows, cols, inside, clearance_m,
+                           unknown_clearance_m)
     _, first_block = first_true(blocked)
     idx = np.arange(rows.shape[1])
     fits = fits_cell[rows, cols] & inside & (idx[None, :] < first_block[:, None])
@@ -153,10 +158,12 @@ def fallback_circle(
     if rows.shape[1] <= n:  # every ray leaves the grid before reaching the circle
         return None
     rows, cols, inside = rows[:, : n + 1], cols[:, : n + 1], inside[:, : n + 1]
-    clear = ~path_blocked(maps, blocked_cell, rows, cols, inside, cfg.path_clearance_m).any(axis=1)
+    clear = ~path_blocked(maps, blocked_cell, rows, cols, inside, cfg.path_clearance_m,
+                          cfg.path_unknown_clearance_m).any(axis=1)
     r, c = rows[:, n], cols[:, n]
     ok = clear & (maps.dist_obj_m[r, c] >= cfg.safety_distance_m) & ~maps.obstacle[r, c]
     ok &= ~maps.no_explore[r, c]
+    ok &= maps.dist_unk_m[r, c] >= min(cfg.unknown_clearance_m, maps.dist_unk_m[start])
     if cfg.require_known_free:
         ok &= maps.known_free[r, c] | maps.visited[r, c]
     return _best(ok, r, c, maps.dist_obj_m[r, c])
@@ -180,8 +187,8 @@ def choose_target(maps: PlanningMaps, pose: DronePose, cfg: TargetConfig) -> Tar
         if len(offsets) == 0:
             continue
         found, rows, cols = first_fitting_cells(
-            maps, masks, start, ray_directions(pose.yaw_deg, offsets), cfg.path_clearance_m
-        )
+            maps, masks, start, ray_directions(pose.yaw_deg, offsets), cfg.path_clearance_m,
+            cfg.path_unknown_clearance_m)
         d_obj, d_unk = maps.dist_obj_m[rows, cols], maps.dist_unk_m[rows, cols]
         u = backward_utility(d_obj) if kind is TargetKind.BACKWARD else forward_utility(
             d_obj, d_unk, cfg)

@@ -45,7 +45,9 @@ from monoexplore.mission.nodes import (
     FusionNode,
     event,
 )
+from monoexplore.mission.scale_recovery import ScalePhase, ScaleRecovery, scale_trusted
 from monoexplore.mission.state_machine import (
+    STOP_REASONS,
     STRATEGY_STATE,
     MissionEvent,
     MissionState,
@@ -71,6 +73,11 @@ class CommunicationNode:
         self.recovery = Recovery(RecoveryConfig(
             hover_s=m.recovery_hover_s, wait_s=m.recovery_wait_s, timeout_s=m.recovery_timeout_s,
             spacing_m=m.recovery_spacing_m))
+        self.scale_recovery = ScaleRecovery(config.scale_recovery)
+        self.scale_recoveries = 0
+        self.unscaled_flight_s = 0.0  # flown toward a target while the scale was not trusted
+        self.stop_reason: str | None = None  # why the mission ended (report.json)
+        self._tick_ns: int | None = None
         self.task: WaypointSequence | None = None
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
         self.path: Latest = bus.subscribe_latest("/planner/path")
@@ -163,7 +170,8 @@ class CommunicationNode:
         else:  # EMERGENCY: stop at once, cut the motors if they may be running, mission over
             self.user_land = True
             if self.sm.state is not _S.LANDED:
-                self._fire(_E.USER_LAND, now_ns, emergency=True)
+                self._fire(_E.USER_LAND, now_ns, emergency=True,
+                           stop_reason="operator_emergency")
             self.control.send(CmdVel())  # all zeros, not the PID: no attempt to hold a pose
             if self.took_off:
                 self.bus.publish("/events", event(self.bus, DRONE_COMMAND,
@@ -208,6 +216,9 @@ class CommunicationNode:
         if not self.sm.fire(ev, now_ns):
             return False
         self._entered_ns = now_ns
+        if self.sm.state in (_S.LANDING, _S.LANDED) and self.stop_reason is None:
+            self.stop_reason = str(detail.pop("stop_reason", STOP_REASONS.get(ev, ev.value)))
+            detail["stop_reason"] = self.stop_reason
         self.bus.publish("/mission/state", event(self.bus, "mission_state", {
             "from": old.value, "to": self.sm.state.value, "event": ev.value, **detail}))
         self._enter(self.sm.state, now_ns)
@@ -229,6 +240,10 @@ class CommunicationNode:
         elif state is _S.PTAM_TRACKING_RECOVERING:
             self._odom_at_loss = self.odometry_m
             self.recovery.start(now_ns, self.fusion.current(now_ns).position)
+        elif state is _S.SCALE_RECOVERY:
+            self.task, self._awaiting, self._answer = None, False, None
+            self.scale_recoveries += 1
+            self.scale_recovery.start(now_ns, self.fusion.current(now_ns))
         elif state is _S.LANDING:
             self.control.hover()
             self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
@@ -249,13 +264,26 @@ class CommunicationNode:
             self._auto_sent = True
             self.request(OperatorCommand.TAKEOFF, CommandSource.AUTO)
             self.request(OperatorCommand.START, CommandSource.AUTO)
+        self._count_unscaled(now_ns)
         self._safety(now_ns)
         handler = {_S.INITIALISING: self._initialising, _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
+                   _S.SCALE_RECOVERY: self._rescaling,
                    _S.LANDING: self._landing}.get(self.sm.state)
         if handler is not None:
             handler(now_ns)
         return self.sm.state
+
+    def scale_ok(self, now_ns: int) -> bool:
+        """The fused map has a trusted metric scale (alignment + converged scale)."""
+        st = self.fusion.current(now_ns)
+        return scale_trusted(st, self.cfg.scale_recovery.max_relative_std)
+
+    def _count_unscaled(self, now_ns: int) -> None:
+        """``unscaled_flight_s``: time flying a task (MOVING) on a map without trusted scale."""
+        last, self._tick_ns = self._tick_ns, now_ns
+        if last is not None and self.sm.state is _S.MOVING and not self.scale_ok(now_ns):
+            self.unscaled_flight_s += (now_ns - last) * 1e-9
 
     def _safety(self, now_ns: int) -> None:
         m, nav = self.cfg.mission, self.nav.msg
@@ -322,6 +350,9 @@ class CommunicationNode:
         if self._tracking_lost():
             self._fire(_E.TRACKING_LOST, now_ns)
             return
+        if self.started and not self.scale_ok(now_ns):
+            self._fire_untrusted(now_ns)
+            return
         self._remember(now_ns)
         if self._answer is not None:
             st = self.fusion.current(now_ns)
@@ -348,9 +379,17 @@ class CommunicationNode:
             self._awaiting = True
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
 
+    def _fire_untrusted(self, now_ns: int) -> None:
+        st = self.fusion.current(now_ns)
+        self._fire(_E.SCALE_UNTRUSTED, now_ns, aligned=st.scale is not None,
+                   scale_std=None if st.scale_std is None else round(float(st.scale_std), 4))
+
     def _moving(self, now_ns: int) -> None:
         if self._tracking_lost():
             self._fire(_E.TRACKING_LOST, now_ns)
+            return
+        if not self.scale_ok(now_ns):  # never fly a target on a map without a metric scale
+            self._fire_untrusted(now_ns)
             return
         self._remember(now_ns)
         assert self.task is not None
@@ -370,7 +409,8 @@ class CommunicationNode:
         wp = self.recovery.step(now_ns, st.position, st.yaw, regained)
         blind_m = self.odometry_m - self._odom_at_loss
         if blind_m > self.cfg.mission.max_blind_travel_m and not regained:
-            self._fire(_E.RECOVERY_FAILED, now_ns, blind_travel_m=round(blind_m, 3))
+            self._fire(_E.RECOVERY_FAILED, now_ns, blind_travel_m=round(blind_m, 3),
+                       stop_reason="blind_travel_limit")
         elif self.recovery.phase is RecoveryPhase.DONE:
             self.recoveries += 1
             self._fire(_E.TRACKING_REGAINED, now_ns)
@@ -379,6 +419,25 @@ class CommunicationNode:
         elif wp is None:
             self.control.hover()
         else:
+            self.control.hold(wp, now_ns)
+
+    def _rescaling(self, now_ns: int) -> None:
+        """SCALE_RECOVERY: hold and excite vertically until the scale is trusted (or land)."""
+        if self._tracking_lost():
+            self._fire(_E.TRACKING_LOST, now_ns)
+            return
+        rec = self.scale_recovery
+        before = rec.phase
+        wp = rec.step(now_ns, self.fusion.current(now_ns), self.scale_ok(now_ns))
+        if rec.phase is not before:
+            self.bus.publish("/events", event(self.bus, "scale_recovery_step", {
+                "phase": rec.phase.value, "moves": rec.moves,
+                "elapsed_s": round(rec.elapsed_s(now_ns), 2)}))
+        if rec.phase is ScalePhase.DONE:
+            self._fire(_E.SCALE_RECOVERED, now_ns, moves=rec.moves)
+        elif rec.phase is ScalePhase.FAILED:
+            self._fire(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
+        elif wp is not None:
             self.control.hold(wp, now_ns)
 
     def _landing(self, now_ns: int) -> None:

@@ -16,6 +16,7 @@ from monoexplore.control.config import ControlConfig, TargetConfig
 from monoexplore.errors import ConfigError
 from monoexplore.explore.config import ExploreConfig
 from monoexplore.fusion.config import DelayConfig, FusionConfig, MotionModelParams
+from monoexplore.mission.scale_recovery import ScaleRecoveryConfig
 from monoexplore.slam.config import SlamConfig
 
 #: identified from two 120 s excitation flights of the simulator (navdata + commands only, see
@@ -116,5 +117,6 @@ class MissionConfig:
     control: ControlConfig = field(default_factory=lambda: ControlConfig(target=_final_target()))
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    scale_recovery: ScaleRecoveryConfig = field(default_factory=ScaleRecoveryConfig)
     recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(
         encode=EncodeOptions(jpeg_quality=75)))  # (ours) 75: a third of q90's bytes

@@ -4,6 +4,8 @@ against the room file (DESIGN §4-§5) and drawn (thesis Fig. 5.16)."""
 
 from __future__ import annotations
 
+import bisect
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,6 +13,7 @@ import numpy as np
 
 from monoexplore.eval import GridEvaluator, Outcome, RunReport, ate_rmse_m, scale_error
 from monoexplore.eval.metrics import world_to_map_xyz
+from monoexplore.eval.report import Collision, Surface
 from monoexplore.eval.trajectory import umeyama
 from monoexplore.messages import Header, OccupancyGrid
 from monoexplore.viz.map_figure import save_coverage_plot, save_map_figure
@@ -28,16 +31,30 @@ class TruthLog:
     xyz: list[np.ndarray] = field(default_factory=list)
     cam: list[np.ndarray] = field(default_factory=list)
     est: list[np.ndarray | None] = field(default_factory=list)
+    states: list[str | None] = field(default_factory=list)  # the mission's state, per sample
 
     def __post_init__(self) -> None:
         p = self.probe.position
         self.takeoff_xy, self.takeoff_yaw = (float(p[0]), float(p[1])), float(self.probe.yaw)
 
-    def sample(self, now_ns: int, est_xyz_map: np.ndarray | None) -> None:
+    def sample(self, now_ns: int, est_xyz_map: np.ndarray | None,
+               mission_state: str | None = None) -> None:
         self.t_ns.append(int(now_ns))
         self.xyz.append(self.probe.position)
         self.cam.append(self.probe.T_world_cam[:3, 3])
         self.est.append(None if est_xyz_map is None else np.asarray(est_xyz_map, dtype=float))
+        self.states.append(mission_state)
+
+    def state_at(self, stamp_ns: int) -> str | None:
+        """The mission state while the physics tick ``stamp_ns`` ran: the one sampled at the
+        last control tick before it (``None`` before the first sample)."""
+        i = bisect.bisect_left(self.t_ns, stamp_ns) - 1
+        return self.states[i] if 0 <= i < len(self.states) else None
+
+    def to_map(self, xyz_world: tuple[float, float, float]) -> tuple[float, float, float]:
+        x, y, z = (float(v) for v in world_to_map_xyz(np.array([xyz_world]), self.takeoff_xy,
+                                                      self.takeoff_yaw)[0])
+        return (x, y, z)
 
     def true_xy_map(self) -> np.ndarray:
         if not self.xyz:
@@ -65,6 +82,29 @@ class TruthLog:
         if np.ptp(src, axis=0).max() < 1e-6:
             return None
         return float(umeyama(src, dst).scale)
+
+
+def collision_events(room: Room, truth: TruthLog, takeoff_ns: int | None
+                     ) -> tuple[Collision, ...]:
+    """Every counted contact of the run: flight time since take-off, true position (map frame),
+    the room element touched (MuJoCo solid at the recorded pose, see ``ContactSurfaces``) and
+    the mission state at that moment."""
+    records = tuple(getattr(truth.probe, "collision_records", ()))
+    if not records:
+        return ()
+    from monoexplore.sim.truth import ContactSurfaces, attribute_contact
+
+    surfaces = ContactSurfaces(room)
+    t0 = takeoff_ns if takeoff_ns is not None else 0
+    return tuple(
+        Collision(
+            t_s=max(0.0, (r.event.stamp_ns - t0) * 1e-9),
+            position=truth.to_map(r.position),
+            surface=Surface.parse("surface", attribute_contact(
+                surfaces.touching(r.position, r.yaw), r.event.surface)),
+            mission_state=truth.state_at(r.event.stamp_ns),
+            impact_speed_mps=float(r.event.impact_speed_mps), crash=bool(r.event.crash))
+        for r in records)  # fmt: skip
 
 
 def visited_grid(occ: OccupancyGrid, visited_mask: np.ndarray) -> OccupancyGrid:
@@ -95,6 +135,10 @@ class RunRecord:
     keyframes: int
     map_points: int
     ablation: str | None = None
+    takeoff_ns: int | None = None
+    stop_reason: str | None = None  # the mission's words; None: it gives none (-> the outcome)
+    unscaled_flight_s: float | None = None
+    peak_rss_mb: float | None = None
 
 
 def _curve(ev: GridEvaluator, rec: RunRecord) -> list[tuple[float, float]]:
@@ -116,6 +160,7 @@ def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> 
     s_true = truth.true_scale(rec.slam_cams)
     est_path = [e[:2] for e in truth.est if e is not None]
     path_len = float(probe.path_length_m)
+    events = collision_events(room, truth, rec.takeoff_ns)
     report = RunReport(
         room=rec.room_name, seed=rec.seed, strategy=rec.strategy, outcome=outcome,
         flight_time_s=rec.flight_time_s, wall_time_s=rec.wall_time_s,
@@ -126,18 +171,35 @@ def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> 
         min_clearance_m=float(probe.min_clearance_m or 0.0), path_length_m=path_len,
         tracking_losses=rec.tracking_losses, recoveries=rec.recoveries, ate_rmse_m=truth.ate(),
         scale_error=scale_error(rec.est_scale, s_true) if s_true else None,
+        collision_events=events,
         slam_track_ms_p50=_median(rec.slam_track_ms), planner_ms_p50=_median(rec.planner_ms),
-        keyframes=rec.keyframes, map_points=rec.map_points, ablation=rec.ablation)
+        keyframes=rec.keyframes, map_points=rec.map_points, ablation=rec.ablation,
+        stop_reason=rec.stop_reason or outcome.value, unscaled_flight_s=rec.unscaled_flight_s,
+        peak_rss_mb=rec.peak_rss_mb)
     title = f"{rec.room_name} · {rec.strategy} · seed {rec.seed} · {outcome.value}"
     save_map_figure(room, rec.final_grid, truth.true_xy_map(), truth.takeoff_xy,
                     truth.takeoff_yaw, out_dir / "map.png", title,
                     visited=visited_grid(rec.final_grid, rec.visited_mask),
                     targets=rec.targets_xy if len(rec.targets_xy) else None,
                     estimated_path_xy_map=np.array(est_path) if est_path else None,
-                    metrics=m, ablation=rec.ablation)
+                    metrics=m, ablation=rec.ablation,
+                    collisions_xy_map=np.array([e.position[:2] for e in events]).reshape(-1, 2))
     save_coverage_plot({f"{rec.room_name}/{rec.strategy}/{rec.seed}": report.coverage_curve},
                        out_dir / "coverage.png", ablation=rec.ablation)
     return report
+
+
+def peak_rss_mb() -> float | None:
+    """Peak resident memory, MiB: this process plus its finished (waited-for) children, e.g. a
+    closed render worker (``getrusage`` ``ru_maxrss``: KiB on Linux, bytes on macOS). It is
+    the process's lifetime peak: run one mission per process for a per-run figure."""
+    try:
+        import resource
+    except ImportError:  # not a Unix
+        return None
+    peak = sum(resource.getrusage(who).ru_maxrss
+               for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return peak / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
 
 
 def empty_grid(header: Header, like: OccupancyGrid) -> OccupancyGrid:

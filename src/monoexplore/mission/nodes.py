@@ -23,6 +23,7 @@ from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import PidController, Waypoint
 from monoexplore.drone.interface import Drone
 from monoexplore.explore import DronePose, Planner
+from monoexplore.explore.config import RayEnds
 from monoexplore.explore.decision import DecisionKind
 from monoexplore.fusion import SlamObservation, StateEstimator
 from monoexplore.fusion.types import FilterState, FusionEvent
@@ -42,6 +43,7 @@ from monoexplore.messages import (
     Strategy,
 )
 from monoexplore.mission.config import FaultConfig
+from monoexplore.mission.scale_recovery import scale_trusted
 from monoexplore.slam import Slam, SlamState, TrackResult
 
 _TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/altimeter"}
@@ -103,8 +105,11 @@ class SlamNode:
     """PTAM on /drone/image: the pose (SLAM frame) and a status per frame, the map on change."""
 
     def __init__(self, bus: Bus, slam: Slam, cloud_period_ns: int,
-                 max_mapping_lag_ns: int | None = None) -> None:
+                 max_mapping_lag_ns: int | None = None, seen_period_ns: int = 200_000_000
+                 ) -> None:
         self.bus, self.slam, self.period = bus, slam, cloud_period_ns
+        self.seen_period = seen_period_ns
+        self._seen_ns = -(10**18)
         self.max_lag_ns = max_mapping_lag_ns
         self.track_ms: list[float] = []
         self.mapper_waits, self.mapper_wait_s = 0, 0.0
@@ -148,6 +153,7 @@ class SlamNode:
             "quality": r.quality.value, "state": r.state.value, "map_id": r.map_id,
             "tracked": r.tracked, "has_pose": r.T_world_cam is not None,
             "events": [e.value for e in r.events]}))
+        self._publish_seen(r, h)
         now = self.bus.clock.now_ns()
         if r.map_version != self._map_version and now - self._map_sent_ns >= self.period:
             snap = self.slam.map_snapshot()
@@ -156,11 +162,24 @@ class SlamNode:
                                                      snap.n_obs.astype(np.int32)))
 
 
+    def _publish_seen(self, r: TrackResult, h: Header) -> None:
+        """The points measured in a good frame (lines of sight), at most every seen period."""
+        if (r.quality.value != "good" or r.seen_xyz is None or len(r.seen_xyz) == 0
+                or r.T_world_cam is None or r.stamp_ns - self._seen_ns < self.seen_period):
+            return
+        self._seen_ns = r.stamp_ns
+        self.bus.publish("/slam/seen", PointCloud(h, np.asarray(r.seen_xyz, dtype=float)))
+
+
 class FusionNode:
     """The EKF: sensors and SLAM in, /ekf/pose and the map-frame cloud out, events published."""
 
-    def __init__(self, bus: Bus, estimator: StateEstimator, pose_period_ns: int) -> None:
+    def __init__(self, bus: Bus, estimator: StateEstimator, pose_period_ns: int,
+                 max_scale_std: float | None = None) -> None:
         self.bus, self.est, self.period = bus, estimator, pose_period_ns
+        # (issue 11) lines of sight only on a map with a trusted metric scale: an unscaled or
+        # misaligned map would "prove" free space in the wrong place
+        self.max_scale_std = max_scale_std
         self._slam_pose: Latest = bus.subscribe_latest("/slam/pose")
         self._raw: PointCloud | None = None
         self._pose_ns, self._seq = -(10**18), 0
@@ -173,12 +192,27 @@ class FusionNode:
         bus.subscribe("/cmd_vel", self._on_cmd)
         bus.subscribe("/slam/status", self._on_status)
         bus.subscribe("/slam/map", self._on_map)
+        bus.subscribe("/slam/seen", self._on_seen)
+        self._status_map_id: int | None = None
 
     def _on_cmd(self, cmd: CmdVel) -> None:
         self.est.on_cmd(cmd, self.bus.clock.now_ns())
         self._inputs += 1
 
+    def _on_seen(self, c: PointCloud) -> None:
+        """A frame's measured points and its camera, both in the map frame (same stamp), for
+        the free-space rays; only while the SLAM map is the one the similarity belongs to."""
+        sim, pose = self.est.slam_to_map, self._slam_pose.msg
+        if (sim is None or pose is None or pose.header.stamp_ns != c.header.stamp_ns
+                or self._status_map_id != self.est.link.map_id or not self._trusted()):
+            return
+        h = Header(c.header.seq, c.header.stamp_ns, "map")
+        self.bus.publish("/slam/view_origin", pose_from_T(sim.camera_in_map(T_from_pose(pose)),
+                                                          h))
+        self.bus.publish("/slam/view_points", PointCloud(h, sim.apply(c.points)))
+
     def _on_status(self, s: Event) -> None:
+        self._status_map_id = s.detail["map_id"]
         pose = self._slam_pose.msg
         has = s.detail["has_pose"] and pose is not None and pose.header.stamp_ns == (
             s.header.stamp_ns)
@@ -206,6 +240,11 @@ class FusionNode:
         pts = sim.apply(self._raw.points) if len(self._raw.points) else np.zeros((0, 3))
         h = Header(self._raw.header.seq, self._raw.header.stamp_ns, "map")
         self.bus.publish("/slam/points", PointCloud(h, pts, self._raw.observations))
+
+    def _trusted(self) -> bool:
+        if self.max_scale_std is None:
+            return True
+        return scale_trusted(self.current(self.bus.clock.now_ns()), self.max_scale_std)
 
     def predicted(self, now_ns: int) -> FilterState:
         """The state when a command sent now acts (tum_ardrone's predicted pose, also what
@@ -297,7 +336,9 @@ class ExplorationNode:
         # is aligned: blocking them left the grid frozen for a 93 s alignment, airlab seed 4)
         self.archive = np.zeros((0, 3))
         self._cloud = np.zeros((0, 3))
+        self.origin: Latest = bus.subscribe_latest("/slam/view_origin")
         bus.subscribe("/slam/points", self._on_cloud)
+        bus.subscribe("/slam/view_points", self._on_seen)
         bus.subscribe("/ekf/pose", self._on_pose)
         bus.subscribe("/planner/strategy", self._on_strategy)
         bus.subscribe("/events", self._on_event)
@@ -313,10 +354,25 @@ class ExplorationNode:
         self.planner.update(cloud=pts)
 
     def _on_pose(self, p: PoseStamped) -> None:
+        """``rays_to: map`` (the older way): the fused pose's view and visited square."""
         t = p.header.stamp_ns
-        if self.active and self._tracking() and t - self._view_ns >= self.period:
+        if (self.planner.config.raycast.rays_to is RayEnds.MAP and self.active
+                and self._tracking() and t - self._view_ns >= self.period):
             self._view_ns = t
             self.planner.update(pose=p)
+
+    def _on_seen(self, c: PointCloud) -> None:
+        """One frame's camera and measured points (issue 11): the free-space rays, the close
+        looks and the visited square. The fusion node publishes them only from good tracking
+        on a map with a trusted metric scale, from take-off on -- autoInit's climb and descent
+        see the floor just ahead of the take-off point, which a level camera cannot."""
+        o: PoseStamped | None = self.origin.msg
+        if (self.planner.config.raycast.rays_to is not RayEnds.SEEN or o is None
+                or o.header.stamp_ns != c.header.stamp_ns):
+            return
+        view = camera_view_pose(o)
+        self.planner.update(pose=view, seen=c)
+        self.planner.update(pose=view)  # visited: where the camera was
 
     def _on_event(self, e: Event) -> None:
         if e.name == FusionEvent.MAP_RESET:
@@ -355,6 +411,14 @@ class ExplorationNode:
                               pose.z), (0.0, 0.0, 0.0, 1.0)) for i, (x, y) in enumerate(d.path_xy))
                 self.bus.publish("/planner/path", Path(answer.header, poses))
             self.bus.publish("/planner/strategy", answer)
+
+
+def camera_view_pose(p: PoseStamped) -> DronePose:
+    """The camera's position and the heading of its optical axis (camera z) as a DronePose."""
+    R = quat_to_matrix(p.orientation)
+    x, y, z = p.position
+    return DronePose(float(x), float(y), float(z), float(np.arctan2(R[1, 2], R[0, 2])),
+                     stamp_ns=p.header.stamp_ns)
 
 
 def decision_record(s: Strategy, kind: str) -> dict:

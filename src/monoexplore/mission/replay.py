@@ -12,6 +12,7 @@ from monoexplore.clock import SimClock
 from monoexplore.errors import DatasetError
 from monoexplore.explore import Planner
 from monoexplore.explore.config import ExploreConfig, StrategyKind
+from monoexplore.fusion.types import FusionEvent
 from monoexplore.messages import DroneState, Event, Strategy
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.nodes import (
@@ -23,7 +24,7 @@ from monoexplore.mission.nodes import (
 from monoexplore.mission.topics import mission_registry
 
 INPUTS = ("/slam/points", "/ekf/pose", "/slam/status", "/drone/altimeter", "/planner/strategy",
-          "/events")
+          "/events", "/slam/view_origin", "/slam/view_points")
 
 
 def recorded_decisions(path: str | Path) -> list[dict]:
@@ -42,7 +43,7 @@ def _is_input(topic: str, msg: object) -> bool:
     if isinstance(msg, Strategy):
         return msg.drone_state is not DroneState.SENDING_ACTION  # requests, not answers
     if isinstance(msg, Event) and topic == "/events":
-        return msg.name in ("rescale", TASK_FAILED)
+        return msg.name in (FusionEvent.RESCALE, FusionEvent.MAP_RESET, TASK_FAILED)
     return True
 
 

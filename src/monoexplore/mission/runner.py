@@ -62,9 +62,10 @@ class Mission:
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
         self.drone_node = DroneNode(self.bus, drone, config.faults)
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
-                                  m.max_mapping_lag_ms * _MS)
+                                  m.max_mapping_lag_ms * _MS, m.view_period_ms * _MS)
         est = StateEstimator(config.fusion)
-        self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS)
+        self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS,
+                                 config.scale_recovery.max_relative_std)
         self.planner = Planner(config.explore)
         self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
@@ -172,7 +173,7 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
         if stop.requested and not mission.comm.user_land:  # the operator's LAND, from the CLI
             mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
         mission.tick()
-        truth.sample(mission.now_ns, mission.estimated_xyz())
+        truth.sample(mission.now_ns, mission.estimated_xyz(), mission.comm.sm.state.value)
         t = mission.comm.flight_time_s(mission.now_ns)
         if mission.comm.takeoff_ns is not None and t >= next_grid:
             next_grid += m.coverage_sample_s
@@ -198,7 +199,9 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     ``room``: a built-in name, a YAML path or a ``Room`` (a malformed file raises ``RoomError``
     naming the field, before take-off). On SIGINT/SIGTERM the drone lands and the report says
     ``aborted``; the function then raises ``KeyboardInterrupt`` (after every file is written).
+    The run is scored after the simulator is closed, so ``peak_rss_mb`` includes its workers.
     """
+    from monoexplore.mission.evaluation import peak_rss_mb
     from monoexplore.sim.drone import SimConfig, make_sim_drone
     from monoexplore.world import load_room
     from monoexplore.world.room import Room
@@ -213,7 +216,16 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     truth = TruthLog(drone.truth)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None
+    record: RunRecord | None = None
+    error: BaseException | None = None
     meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy}
+
+    def score(run: RunRecord) -> RunReport:
+        run = dataclasses.replace(run, peak_rss_mb=peak_rss_mb())
+        report = evaluate_run(room_obj, truth, run, out)
+        write_report(report, out / "report.json")
+        return report
+
     try:
         with _stop_on_signals() as stop, McapRecorder(out / "run.mcap", mission.bus, cfg.recorder,
                                                       metadata=meta) as rec:
@@ -228,18 +240,22 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                 wall = time.perf_counter() - wall0
                 if failure is None and mission.comm.sm.state is not MissionState.LANDED:
                     failure = _emergency_landing(mission)
-        report = evaluate_run(room_obj, truth, _record(mission, room_obj.name, seed, strategy,
-                                                       wall), out)
-        write_report(report, out / "report.json")
-    except BaseException:
+        record = _record(mission, room_obj.name, seed, strategy, wall)
+    except BaseException as exc:
+        error = exc
         if failure is not None:  # still leave a report (outcome aborted) behind
             with contextlib.suppress(Exception):
-                write_report(evaluate_run(room_obj, truth, _record(
-                    mission, room_obj.name, seed, strategy, wall), out), out / "report.json")
-        raise
+                record = _record(mission, room_obj.name, seed, strategy, wall)
     finally:
         mission.close()
         drone.close()
+    if error is not None:
+        if record is not None:
+            with contextlib.suppress(Exception):
+                score(record)
+        raise error
+    assert record is not None
+    report = score(record)
     if stop.requested:
         raise KeyboardInterrupt
     return report
@@ -266,11 +282,14 @@ def _record(mission: Mission, room_name: str, seed: int, strategy: str, wall_s: 
     snap = mission.slam.map_snapshot()
     st = mission.fusion.current(mission.now_ns)
     return RunRecord(
-        room_name=room_name, seed=seed, strategy=strategy, outcome=_OUTCOMES[reason],
+        room_name=room_name, seed=seed, strategy=strategy,
+        outcome=_OUTCOMES.get(reason, Outcome.ABORTED),  # a newer reason: see stop_reason
         flight_time_s=comm.flight_time_s(mission.now_ns), wall_time_s=wall_s,
         grids=mission.grids, final_grid=planner.occupancy_msg(Header(0, mission.now_ns, "map")),
         visited_mask=planner.visited.visited.copy(), targets_xy=np.array(mission.targets),
         est_scale=st.scale, slam_cams=mission.slam_cams, tracking_losses=comm.tracking_losses,
         recoveries=comm.recoveries, slam_track_ms=mission.slam_node.track_ms,
         planner_ms=list(planner.decision_ms), keyframes=snap.n_keyframes,
-        map_points=snap.n_points)
+        map_points=snap.n_points, takeoff_ns=comm.takeoff_ns,
+        stop_reason=comm.stop_reason,  # None (a crash in the loop): the report uses the outcome
+        unscaled_flight_s=float(comm.unscaled_flight_s))

@@ -3,8 +3,11 @@
 Take-off and initialisation -> HOVERING -> (task) MOVING -> (target reached) HOVERING ...; a
 SLAM loss in HOVERING or MOVING -> PTAM_TRACKING_LOST (warning with the pose, the place marked
 not explorable, task cancelled) -> PTAM_TRACKING_RECOVERING (the emergency thread) ->
-HOVERING. Landing when nothing is left to explore, at the battery reserve, at the time limit,
-on the user's command, when initialisation or recovery fails, or when the sensors go stale.
+HOVERING. A map without a trusted metric scale (after a SLAM map reset, or a scale that
+stops converging) sends HOVERING or MOVING to SCALE_RECOVERY (hold, vertical excitation) ->
+HOVERING, or LANDING when it fails in bounded time. Landing when nothing is left to explore,
+at the battery reserve, at the time limit, on the user's command, when initialisation or
+recovery fails, or when the sensors go stale.
 Any (state, event) pair not in :data:`TRANSITIONS` is refused and changes nothing.
 """
 
@@ -23,6 +26,7 @@ class MissionState(enum.Enum):
     MOVING = "moving"  # flying a task
     PTAM_TRACKING_LOST = "ptam_tracking_lost"
     PTAM_TRACKING_RECOVERING = "ptam_tracking_recovering"
+    SCALE_RECOVERY = "scale_recovery"  # (ours) no trusted metric scale: hold, excite, or land
     LANDING = "landing"
     LANDED = "landed"  # final
 
@@ -43,6 +47,9 @@ class MissionEvent(enum.Enum):
     USER_LAND = "user_land"
     SENSORS_STALE = "sensors_stale"
     TOUCHDOWN = "touchdown"
+    SCALE_UNTRUSTED = "scale_untrusted"  # (ours) the map lost its metric scale / alignment
+    SCALE_RECOVERED = "scale_recovered"
+    SCALE_RECOVERY_FAILED = "scale_recovery_failed"
 
 
 class LandingReason(enum.Enum):
@@ -57,7 +64,7 @@ class LandingReason(enum.Enum):
 
 _S, _E = MissionState, MissionEvent
 _FLYING = (_S.INITIALISING, _S.HOVERING, _S.MOVING, _S.PTAM_TRACKING_LOST,
-           _S.PTAM_TRACKING_RECOVERING)
+           _S.PTAM_TRACKING_RECOVERING, _S.SCALE_RECOVERY)
 
 _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.INITIALISING, _E.INIT_DONE): _S.HOVERING,
@@ -72,6 +79,11 @@ _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.PTAM_TRACKING_RECOVERING, _E.TRACKING_REGAINED): _S.HOVERING,
     (_S.PTAM_TRACKING_RECOVERING, _E.RECOVERY_FAILED): _S.LANDING,
     (_S.LANDING, _E.TOUCHDOWN): _S.LANDED,
+    (_S.HOVERING, _E.SCALE_UNTRUSTED): _S.SCALE_RECOVERY,
+    (_S.MOVING, _E.SCALE_UNTRUSTED): _S.SCALE_RECOVERY,
+    (_S.SCALE_RECOVERY, _E.SCALE_RECOVERED): _S.HOVERING,
+    (_S.SCALE_RECOVERY, _E.SCALE_RECOVERY_FAILED): _S.LANDING,
+    (_S.SCALE_RECOVERY, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
 }
 for _state in _FLYING:
     for _event in (_E.BATTERY_LOW, _E.TIME_LIMIT, _E.USER_LAND, _E.SENSORS_STALE):
@@ -89,7 +101,22 @@ LANDING_REASONS: Mapping[MissionEvent, LandingReason] = MappingProxyType({
     _E.INIT_FAILED: LandingReason.LOST,
     _E.RECOVERY_FAILED: LandingReason.LOST,
     _E.SENSORS_STALE: LandingReason.LOST,
+    _E.SCALE_RECOVERY_FAILED: LandingReason.LOST,
     _E.TOUCHDOWN: LandingReason.BATTERY,  # touchdown while flying: the firmware's forced landing
+})
+
+#: ``report.json``'s ``stop_reason`` for the event that started the landing (more specific
+#: than the outcome; a handler may name a finer reason, e.g. ``blind_travel_limit``)
+STOP_REASONS: Mapping[MissionEvent, str] = MappingProxyType({
+    _E.NOTHING_TO_EXPLORE: "no_reachable_frontier",
+    _E.BATTERY_LOW: "battery_reserve",
+    _E.TIME_LIMIT: "time_limit",
+    _E.USER_LAND: "operator_land",
+    _E.INIT_FAILED: "init_failed",
+    _E.RECOVERY_FAILED: "tracking_recovery_failed",
+    _E.SENSORS_STALE: "navdata_stale",
+    _E.SCALE_RECOVERY_FAILED: "scale_recovery_failed",
+    _E.TOUCHDOWN: "touchdown_while_flying",
 })
 
 #: thesis §5.3.2: the ``Strategy.drone_state`` the communication node publishes in each state

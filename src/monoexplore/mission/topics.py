@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from monoexplore.bus import TopicRegistry, TopicSpec, default_registry
-from monoexplore.messages import Event, Path, PointCloud
+from monoexplore.messages import Event, Path, PointCloud, PoseStamped
 
 SLAM_STATUS = TopicSpec(
     "/slam/status", Event, 30.0, True, 0.5, min_rate_hz=10.0, publisher="slam",
@@ -24,6 +24,20 @@ PLANNER_PATH = TopicSpec(
     description="the planned path to the next target (nearest_frontier), before its "
                 "SENDING_ACTION (same header seq)")
 
+SLAM_SEEN = TopicSpec(
+    "/slam/seen", PointCloud, 5.0, False, None, publisher="slam", subscribers=("fusion",),
+    description="the map points measured in one good frame (SLAM frame, at most every "
+                "view period): lines of sight from that frame's camera")
+VIEW_ORIGIN = TopicSpec(
+    "/slam/view_origin", PoseStamped, 5.0, True, None, publisher="fusion",
+    subscribers=("explore",),
+    description="the camera pose (map frame) of the frame whose points /slam/view_points "
+                "carries (same stamp)")
+VIEW_POINTS = TopicSpec(
+    "/slam/view_points", PointCloud, 5.0, True, None, publisher="fusion",
+    subscribers=("explore",),
+    description="/slam/seen in the map frame: the free-space rays end at these points")
+
 GROUND_COMMAND = TopicSpec(
     "/ground/command", Event, None, True, None, publisher="station, cli, communication",
     subscribers=("communication", "station"),
@@ -33,4 +47,4 @@ GROUND_COMMAND = TopicSpec(
 
 def mission_registry() -> TopicRegistry:
     return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH,
-                                       GROUND_COMMAND)
+                                       GROUND_COMMAND, SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +21,19 @@ from monoexplore.sim.collision import CollisionEvent
 from monoexplore.sim.dynamics import QuadrotorDynamics
 from monoexplore.sim.flight_states import IN_FLIGHT
 from monoexplore.sim.vehicle import VehicleState
+
+if TYPE_CHECKING:
+    from monoexplore.world.room import Room
+
+
+@dataclass(frozen=True, slots=True)
+class CollisionRecord:
+    """A collision event with the true hull pose (world frame) of the physics tick that
+    produced it, after the contact was resolved (the hull just touches the surface)."""
+
+    event: CollisionEvent
+    position: tuple[float, float, float]
+    yaw: float
 
 
 class TruthRecorder:
@@ -38,6 +53,7 @@ class TruthRecorder:
         self.flight_time_ns = 0
         self.min_clearance_m: float | None = None
         self.events: list[CollisionEvent] = []
+        self.records: list[CollisionRecord] = []
 
     def update(
         self,
@@ -51,6 +67,8 @@ class TruthRecorder:
         self.path_length_m += math.sqrt((s.x - x0) ** 2 + (s.y - y0) ** 2 + (s.z - z0) ** 2)
         if events:
             self.events.extend(events)
+            pose = (float(s.x), float(s.y), float(s.z))
+            self.records.extend(CollisionRecord(e, pose, float(s.yaw)) for e in events)
         if state not in IN_FLIGHT:
             return
         self.flight_time_ns += self._dt_ns
@@ -146,6 +164,11 @@ class TruthProbe:
         return tuple(self._rec.events)
 
     @property
+    def collision_records(self) -> tuple[CollisionRecord, ...]:
+        """:attr:`collision_events` with the true hull pose at each (same order)."""
+        return tuple(self._rec.records)
+
+    @property
     def min_clearance_m(self) -> float | None:
         """Smallest sampled (50 Hz, in flight) distance hull centre -> wall/obstacle; None
         before the first flight."""
@@ -163,3 +186,77 @@ class TruthProbe:
     @property
     def battery_pct(self) -> float:
         return self._dyn.battery.pct
+
+
+# --- which room element a contact touched (evaluation only) ------------------------------------
+class ContactSurfaces:
+    """The room's MuJoCo collision solids (:mod:`monoexplore.sim.scene`), queried for what the
+    hull touches at a given pose: every solid within ``margin_m`` of the hull, by geom name.
+
+    The simulator's contacts only carry the surface *kind* (``wall``, ``obstacle``...); the
+    scene names its solids ``col_wall_{edge}``, ``col_obstacle_{index}``, ``col_floor`` and
+    ``col_ceiling``, so re-running the collision query at the recorded pose names the element.
+    Textures are generated at 1 texel/m: building it costs milliseconds.
+    """
+
+    def __init__(self, room: Room, margin_m: float = 0.003) -> None:
+        from monoexplore.sim.scene import RoomScene
+
+        self._scene = RoomScene(room, texels_per_m=1.0)
+        self._scene.model.geom_margin[self._scene.hull_geom] = float(margin_m)
+
+    def touching(self, position: tuple[float, float, float], yaw: float) -> list[str]:
+        """Names of the solids within the margin of the hull at ``position`` (world) and
+        ``yaw``, nearest first."""
+        from monoexplore.sim.mujoco_gl import mujoco
+        from monoexplore.sim.scene import quat_from_yaw
+
+        sc = self._scene
+        m, d = sc.model, sc.data
+        d.qpos[0:3] = np.asarray(position, dtype=float)
+        d.qpos[3:7] = quat_from_yaw(float(yaw))
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        nearest: dict[str, float] = {}
+        for k in range(d.ncon):
+            g1, g2 = (int(g) for g in d.contact.geom[k])
+            other = g2 if g1 == sc.hull_geom else g1
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other) or f"geom_{other}"
+            nearest[name] = min(float(d.contact.dist[k]), nearest.get(name, math.inf))
+        return sorted(nearest, key=nearest.__getitem__)
+
+
+def geom_kind(geom: str) -> str:
+    """The simulator's surface kind of a scene solid (``col_wall_3`` -> ``wall``), as in
+    :class:`~monoexplore.sim.interfaces.Contact`; ``""`` for anything else."""
+    return geom.removeprefix("col_").split("_")[0] if geom.startswith("col_") else ""
+
+
+_INDEXED = (("col_wall_", "wall", "edge"), ("col_obstacle_", "obstacle", "index"))
+
+
+def geom_surface(geom: str) -> dict[str, object] | None:
+    """The room element a scene solid stands for: ``{"kind": "wall", "edge": i}``,
+    ``{"kind": "obstacle", "index": j}``, ``{"kind": "floor"}``, ``{"kind": "ceiling"}``;
+    ``None`` if the name is none of those."""
+    if geom in ("col_floor", "col_ceiling"):
+        return {"kind": geom.removeprefix("col_")}
+    for prefix, kind, key in _INDEXED:
+        rest = geom.removeprefix(prefix)
+        if rest != geom and rest.isdigit():
+            return {"kind": kind, key: int(rest)}
+    return None
+
+
+def attribute_contact(touching: list[str], kind: str) -> dict[str, object]:
+    """The element a collision event of surface ``kind`` touched, given the solids in contact
+    at its pose: the one solid of that kind, else ``{"kind": "unknown", "geom": ...}`` (none
+    found: the event's own surface name; several, e.g. in a corner: ``candidates`` lists them
+    -- the simulator counts contacts per kind, so which one it was is not known)."""
+    same = [g for g in touching if geom_kind(g) == kind]
+    if len(same) == 1 and (surface := geom_surface(same[0])) is not None:
+        return surface
+    out: dict[str, object] = {"kind": "unknown", "geom": kind or "?"}
+    if len(same) > 1:
+        out["candidates"] = same
+    return out

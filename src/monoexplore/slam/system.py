@@ -158,7 +158,8 @@ class Slam:
             return self._track(frame, T_pred)
 
     def _result(self, stamp: int, quality: TrackingQuality, outcome: Outcome, found: int = 0,
-                attempted: int = 0, extra: tuple[SlamEvent, ...] = ()) -> TrackResult:
+                attempted: int = 0, extra: tuple[SlamEvent, ...] = (),
+                seen_xyz: np.ndarray | None = None) -> TrackResult:
         self.state, events = transition(self.state, outcome)
         self.lost_events += SlamEvent.LOST in events
         self.relocalisations += SlamEvent.RELOCALISED in events
@@ -167,7 +168,7 @@ class Slam:
             self._lost_since = stamp
         T = None if self._T is None else invert(self._T)
         return TrackResult(stamp, T, quality, self.state, found, attempted, events + extra,
-                           self.map.version, self.map_id)
+                           self.map.version, self.map_id, seen_xyz)
 
     def _rejected(self, stamp: int) -> TrackResult:
         rej = (SlamEvent.FRAME_REJECTED,)
@@ -241,7 +242,7 @@ class Slam:
         self._T, self._sbi, self._bad_frames = out.T_cw.copy(), sbi, 0
         added = q is TrackingQuality.GOOD and self._maybe_keyframe(frame, out)
         return self._result(frame.stamp_ns, q, Outcome.TRACKED, out.n_found, out.n_attempted,
-                            (SlamEvent.KEYFRAME_ADDED,) if added else ())
+                            (SlamEvent.KEYFRAME_ADDED,) if added else (), out.found_xyz)
 
     def _maybe_keyframe(self, frame: Frame, out: TrackOutcome) -> bool:
         """The keyframe rule (policy + good tracking + interval + mapper back-pressure)."""

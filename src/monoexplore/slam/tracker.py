@@ -8,7 +8,7 @@ alignment near their re-projection, robust pose update). Quality = found / attem
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class TrackOutcome:
     found_px: np.ndarray  # (F, 2) level-0 measurements
     found_level: np.ndarray  # (F,) search level
     coarse_found: int
+    found_xyz: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (F, 3) world
 
     @property
     def n_found(self) -> int:
@@ -173,7 +174,7 @@ class Tracker:
         pid = view.ids[vis.idx[sel]]
         empty = np.zeros(0, np.int64)
         if found.sum() < 6:
-            return TrackOutcome(T_cw, pid, empty, np.zeros((0, 2)), empty, 0)
+            return TrackOutcome(T_cw, pid, empty, np.zeros((0, 2)), empty, 0, np.zeros((0, 3)))
         X = view.xyz[vis.idx[sel]]
         f = np.flatnonzero(found)
         fit = self._refine(T_cw, X[f], px[f], level[f])
@@ -190,7 +191,7 @@ class Tracker:
                 f = np.flatnonzero(found)
                 fit = self._refine(fit.T_cw, X[f], px[f], level[f])
         inl = f[fit.inliers]
-        return TrackOutcome(fit.T_cw, pid, pid[inl], px[inl], level[inl], 0)
+        return TrackOutcome(fit.T_cw, pid, pid[inl], px[inl], level[inl], 0, X[inl])
 
     def track(self, frame: Frame, view: TrackingView, T_pred: np.ndarray,
               coarse: bool = True) -> TrackOutcome:
@@ -201,4 +202,4 @@ class Tracker:
             T, n_coarse = self.coarse_stage(frame, view, vis, T_pred)
         out = self.fine_stage(frame, view, T)
         return TrackOutcome(out.T_cw, out.attempted_pid, out.found_pid, out.found_px,
-                            out.found_level, n_coarse)
+                            out.found_level, n_coarse, out.found_xyz)

@@ -43,6 +43,9 @@ class TrackResult:
     events: tuple[SlamEvent, ...] = ()
     map_version: int = 0  # changes whenever the map changes
     map_id: int = 0  # changes when a new map (new frame and scale) is started
+    # (issue 11) the map points measured in this frame (pose-refinement inliers), SLAM frame:
+    # each is a line of sight from the camera, the only rays that prove free space
+    seen_xyz: np.ndarray | None = None
 
     @property
     def ratio(self) -> float:

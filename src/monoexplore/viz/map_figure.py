@@ -40,6 +40,7 @@ OCCUPIED_RGB = (0.50, 0.05, 0.05)
 VISITED_RGBA = (0.35, 0.60, 0.95, 0.35)
 WALL_COLOUR = "tab:orange"
 OBSTACLE_COLOUR = "gold"
+COLLISION_COLOUR = "red"
 
 
 def grid_rgba(grid: OccupancyGrid, cfg: MetricsConfig) -> np.ndarray:
@@ -114,6 +115,21 @@ def figure_title(title: str, metrics: GridMetrics | None, ablation: str | None) 
     return head if metrics is None else f"{head}\n{metrics_line(metrics)}"
 
 
+def draw_collisions(ax: Axes, xy: np.ndarray) -> None:
+    """A red X at each collision's true position, labelled with its index in the report's
+    ``collision_events``."""
+    for i, (x, y) in enumerate(xy):
+        ax.plot(x, y, "X", color=COLLISION_COLOUR, ms=12, mec="k", mew=0.8, zorder=7)
+        ax.annotate(str(i), (x, y), xytext=(6, 6), textcoords="offset points", fontsize=9,
+                    color=COLLISION_COLOUR, fontweight="bold", zorder=7)  # fmt: skip
+
+
+def _collision_handle(n: int) -> Line2D:
+    label = f"collision ({n}; number = index in collision_events)" if n else "collisions: none"
+    return Line2D([], [], color=COLLISION_COLOUR, marker="X", mec="k", mew=0.8, ls="",
+                  ms=10, label=label)  # fmt: skip
+
+
 def _legend_handles(has_visited: bool, has_est: bool, has_targets: bool) -> list:
     h = [
         Patch(color=UNKNOWN_RGB, label="unknown"),
@@ -162,15 +178,19 @@ def save_map_figure(
     metrics: GridMetrics | None = None,
     ablation: str | None = None,
     config: MetricsConfig | None = None,
+    collisions_xy_map: np.ndarray | None = None,
 ) -> Path:
     """The estimated map (unknown / free / occupied, optional visited layer) with the true floor
     plan, the flown path, the take-off and the targets over it, all in the map frame (thesis
-    Fig. 5.16). ``metrics`` go into the title, ``ablation`` in front of it."""
+    Fig. 5.16). ``metrics`` go into the title, ``ablation`` in front of it.
+    ``collisions_xy_map`` (true positions, in report order): a numbered red X each, and a
+    legend entry (``collisions: none`` for an empty array; no entry for ``None``)."""
     cfg = config or MetricsConfig()
     T = world_to_map_transform(tuple(takeoff_xy), float(takeoff_yaw))
     path = _xy(path_xy_map, "path_xy_map")
     est = None if estimated_path_xy_map is None else _xy(estimated_path_xy_map, "estimated path")
     tgt = None if targets is None else _xy(targets, "targets")
+    hits = None if collisions_xy_map is None else _xy(collisions_xy_map, "collisions_xy_map")
     fig = Figure(figsize=(10, 7))
     ax = fig.add_subplot()
     ax.set_facecolor(UNKNOWN_RGB)  # beyond the grid nothing is known either
@@ -183,6 +203,8 @@ def save_map_figure(
         ax.plot(est[:, 0], est[:, 1], "--", color="tab:purple", lw=1.2, zorder=4)
     if tgt is not None and len(tgt):
         ax.plot(tgt[:, 0], tgt[:, 1], "x", color="magenta", ms=7, mew=2, zorder=5)
+    if hits is not None:
+        draw_collisions(ax, hits)
     ax.plot(0.0, 0.0, "^", color="tab:green", ms=11, mec="k", zorder=6)
     ax.annotate("", xy=(0.6, 0.0), xytext=(0.0, 0.0), zorder=6,
                 arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2})  # fmt: skip
@@ -192,6 +214,8 @@ def save_map_figure(
     ax.set_ylabel("y [m] (map)")
     ax.set_title(figure_title(title, metrics, ablation), fontsize=10)
     handles = _legend_handles(visited is not None, est is not None, tgt is not None)
+    if hits is not None:
+        handles.append(_collision_handle(len(hits)))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     return save_figure(fig, out_png)
@@ -223,4 +247,10 @@ def save_coverage_plot(
     return save_figure(fig, out_png)
 
 
-__all__ = ["draw_floorplan_map", "figure_title", "save_coverage_plot", "save_map_figure"]
+__all__ = [
+    "draw_collisions",
+    "draw_floorplan_map",
+    "figure_title",
+    "save_coverage_plot",
+    "save_map_figure",
+]

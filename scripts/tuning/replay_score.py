@@ -1,0 +1,91 @@
+"""Score exploration-map settings offline on recorded missions (issue 11: tune on training
+rooms, report on test rooms).
+
+    python scripts/tuning/replay_score.py RUN_DIR [RUN_DIR ...] --room ROOM \
+        [--set raycast.clear_max_height_m=0.5 --set ...] [--json OUT]
+
+Each run's recorded SLAM clouds, fused poses, SLAM status and map events are replayed in
+order through a fresh exploration node (the same ``ExplorationNode`` + ``Planner`` the
+mission runs, with the ExploreConfig overrides given by ``--set``), and the final grid is
+scored against the room (DESIGN §5) from the room's take-off pose. The drone's path is the
+recorded one, so only the map-building settings change between variants. ``--room`` is
+the room the runs flew (a name, a path or gen:N); with several runs, all must share it.
+Only evaluation code reads the room; the replayed node sees only recorded messages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import yaml
+
+from monoexplore.bus import Bus
+from monoexplore.bus.reader import read_recording
+from monoexplore.clock import SimClock
+from monoexplore.config import from_mapping
+from monoexplore.eval import GridEvaluator
+from monoexplore.explore import Planner
+from monoexplore.explore.config import ExploreConfig
+from monoexplore.messages import Header
+from monoexplore.mission.nodes import ExplorationNode
+from monoexplore.mission.topics import mission_registry
+from monoexplore.world import load_room
+
+TOPICS = ("/slam/points", "/ekf/pose", "/slam/status", "/events", "/slam/view_origin",
+          "/slam/view_points")
+
+
+def overrides(pairs: list[str]) -> dict:
+    """``a.b=1`` pairs -> nested mapping (values parsed as YAML scalars)."""
+    out: dict = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        node = out
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = yaml.safe_load(value)
+    return out
+
+
+def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200) -> Planner:
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    planner = Planner(cfg)
+    node = ExplorationNode(bus, planner, view_period_ms * 1_000_000)
+    node.active = True  # the recorded mission asked for its first task after autoInit
+    for m in read_recording(mcap, TOPICS):
+        clock.set_ns(max(clock.now_ns(), m.log_time_ns))
+        bus.publish(m.topic, m.msg)
+    return planner
+
+
+def score(room, planner: Planner) -> dict:
+    ev = GridEvaluator(room, tuple(room.start.position), room.start.yaw)
+    m = ev(planner.occupancy_msg(Header(0, 0, "map")))
+    return {"coverage": round(m.coverage, 4), "free_precision": round(m.free_precision, 4),
+            "occupied_precision": round(m.occupied_precision, 4)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--room", required=True)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    cfg = from_mapping(ExploreConfig, overrides(args.set))
+    room = load_room(args.room)
+    rows = []
+    for run in args.runs:
+        row = {"run": str(run), **score(room, replay_run(run / "run.mcap", cfg))}
+        rows.append(row)
+        print(json.dumps(row))
+    if args.json:
+        args.json.write_text(json.dumps({"set": args.set, "rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

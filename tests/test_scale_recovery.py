@@ -1,0 +1,182 @@
+"""Scale recovery (issue 11): a map without a trusted metric scale is never explored; the
+mission holds, excites the scale with vertical moves, and resumes or lands in bounded time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from monoexplore.bus import Bus
+from monoexplore.clock import SimClock
+from monoexplore.control import PidController
+from monoexplore.fusion.types import EstimatorMode, FilterState, TrackingQuality
+from monoexplore.messages import Event, FlightState, Header, Image, Navdata
+from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.nodes import ControlNode
+from monoexplore.mission.scale_recovery import (
+    TRANSITIONS,
+    ScalePhase,
+    ScaleRecovery,
+    ScaleRecoveryConfig,
+    excitation_heights,
+    scale_trusted,
+)
+from monoexplore.mission.state_machine import LandingReason, MissionEvent, MissionState
+from monoexplore.mission.topics import mission_registry
+
+MS = 1_000_000
+
+
+def fstate(t_ns: int = 0, z: float = 1.2, scale: float | None = 1.0,
+           std: float | None = 0.02) -> FilterState:
+    x = np.zeros(10)
+    x[:3] = (0.5, -0.3, z)
+    return FilterState(t_ns, x, np.eye(10), EstimatorMode.VISUAL, TrackingQuality.GOOD, scale,
+                       1.0, std, 0.0, z)
+
+
+def test_trust_needs_an_alignment_and_a_converged_scale() -> None:
+    assert scale_trusted(fstate(), 0.1)
+    assert not scale_trusted(fstate(scale=None, std=None), 0.1)  # no alignment (map reset)
+    assert not scale_trusted(fstate(std=0.29), 0.1)  # aligned on one pair only
+    assert not scale_trusted(fstate(std=float("nan")), 0.1)
+
+
+def test_excitation_stays_inside_the_height_guards() -> None:
+    cfg = ScaleRecoveryConfig(move_m=0.6, min_height_m=0.6, max_height_m=2.0)
+    assert excitation_heights(1.0, cfg) == pytest.approx((1.6, 1.0))
+    assert excitation_heights(1.8, cfg) == pytest.approx((2.0, 1.4))  # ceiling guard: down
+    assert excitation_heights(0.3, cfg) == pytest.approx((1.2, 0.6))
+
+
+def test_every_active_phase_can_finish_or_fail() -> None:
+    for phase in (ScalePhase.SETTLE, ScalePhase.UP, ScalePhase.DOWN):
+        assert TRANSITIONS[(phase, _trusted())] is ScalePhase.DONE
+        assert TRANSITIONS[(phase, _timeout())] is ScalePhase.FAILED
+
+
+def _trusted():
+    from monoexplore.mission.scale_recovery import ScaleInput
+    return ScaleInput.TRUSTED
+
+
+def _timeout():
+    from monoexplore.mission.scale_recovery import ScaleInput
+    return ScaleInput.TIMEOUT
+
+
+def _fly(rec: ScaleRecovery, trusted_after_s: float | None, seconds: float) -> list[float]:
+    """Step at 50 Hz with a drone that reaches each target height at once; the heights held."""
+    z, heights = 1.0, []
+    for k in range(int(seconds * 50)):
+        t = k * 20 * MS
+        trusted = trusted_after_s is not None and t * 1e-9 >= trusted_after_s
+        wp = rec.step(t, fstate(t, z=z, std=0.05 if trusted else None), trusted)
+        if wp is None:
+            break
+        heights.append(wp.z)
+        z = wp.z
+    return heights
+
+
+def test_recovery_moves_up_and_down_until_the_scale_is_trusted() -> None:
+    rec = ScaleRecovery(ScaleRecoveryConfig(settle_s=1.0, trusted_hold_s=1.0))
+    rec.start(0, fstate(0, z=1.0))
+    heights = _fly(rec, trusted_after_s=5.0, seconds=30.0)
+    assert rec.phase is ScalePhase.DONE
+    assert {round(h, 3) for h in heights} == {1.0, 1.6}  # hold, up 0.6 m, back down ...
+    assert rec.moves >= 3
+    assert len(heights) == pytest.approx(6.0 * 50, abs=2)  # trusted at 5 s, held 1 s
+
+
+def test_recovery_fails_in_bounded_time_without_a_scale() -> None:
+    rec = ScaleRecovery(ScaleRecoveryConfig(timeout_s=12.0))
+    rec.start(0, fstate(0, z=1.0))
+    heights = _fly(rec, trusted_after_s=None, seconds=60.0)
+    assert rec.phase is ScalePhase.FAILED
+    assert len(heights) == pytest.approx(12.0 * 50, abs=2)
+
+
+class _Fusion:
+    """A filter whose scale is trusted or not, as the test says."""
+
+    def __init__(self) -> None:
+        self.std: float | None = 0.02
+
+    def predicted(self, now_ns: int) -> FilterState:
+        return fstate(now_ns, scale=None if self.std is None else 1.0, std=self.std)
+
+    current = predicted
+
+
+def _comm():
+    from monoexplore.mission.communication import CommunicationNode
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    fusion = _Fusion()
+    comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()),
+                             MissionConfig())
+    states: list[str] = []
+    bus.subscribe("/mission/state", lambda e: states.append(e.detail["to"]))
+    comm.sm.state, comm.started, comm._airborne_once = MissionState.HOVERING, True, True
+    comm.took_off = comm._auto_sent = True
+    comm.takeoff_ns = 0
+    return clock, bus, comm, fusion, states
+
+
+def _good_frames(bus: Bus, t_ns: int) -> None:
+    bus.publish("/slam/status", Event(Header(0, t_ns, "slam"), "slam_track", {
+        "quality": "good", "state": "tracking", "map_id": 1, "tracked": 200,
+        "has_pose": False, "events": []}))
+
+
+def _run(clock, bus, comm, seconds: float, t0: int = 0) -> int:
+    t = t0
+    for _ in range(int(seconds * 50)):
+        t += 20 * MS
+        clock.set_ns(t)
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
+                                              90.0, FlightState.HOVERING))
+        bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
+        _good_frames(bus, t)
+        comm.tick(t)
+    return t
+
+
+def test_an_unscaled_map_sends_the_mission_to_scale_recovery_and_back() -> None:
+    clock, bus, comm, fusion, states = _comm()
+    fusion.std = None  # a SLAM map reset: no alignment
+    t = _run(clock, bus, comm, 1.0)
+    assert comm.sm.state is MissionState.SCALE_RECOVERY and states == ["scale_recovery"]
+    target = comm.control.pid.target
+    assert target is not None  # it holds a position, it does not drift or fly a task
+    fusion.std = 0.03
+    _run(clock, bus, comm, 2.0, t)
+    assert states == ["scale_recovery", "hovering"]
+    assert comm.unscaled_flight_s == 0.0
+
+
+def test_a_scale_that_never_comes_back_lands_the_drone() -> None:
+    clock, bus, comm, fusion, states = _comm()
+    fusion.std = 0.5  # aligned, but the scale does not converge
+    _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 2.0)
+    assert states[:2] == ["scale_recovery", "landing"]
+    assert comm.sm.reason is LandingReason.LOST
+    assert comm.stop_reason == "scale_recovery_failed"
+
+
+def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight() -> None:
+    clock, bus, comm, fusion, _states = _comm()
+    comm.sm.state = MissionState.MOVING
+    from monoexplore.control import Waypoint
+    from monoexplore.mission.tasks import WaypointSequence
+
+    comm.task = WaypointSequence([Waypoint(3.0, 0.0, 1.2, 0.0)], comm.cfg.control.target, 0.25,
+                                 0.14)
+    _run(clock, bus, comm, 0.5)
+    fusion.std = None
+    _run(clock, bus, comm, 0.5, int(0.5e9))
+    assert comm.sm.state is MissionState.SCALE_RECOVERY and comm.task is None
+    assert comm.unscaled_flight_s <= 0.021  # at most the one tick that saw the loss
+    assert comm.sm.history[-1][2] is MissionEvent.SCALE_UNTRUSTED
