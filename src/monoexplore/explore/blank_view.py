@@ -27,9 +27,14 @@ from monoexplore.errors import ConfigError
 class BlankViewConfig:
     block_px: int = 32  # analysis blocks (full-resolution pixels)
     min_block_std: float = 6.0  # grey-level std below this: no texture in the block
-    rows: tuple[float, float] = (0.5, 1.0)  # window: lower half of the image ...
-    cols: tuple[float, float] = (0.2, 0.8)  # ... central 60 % of its width
-    blank_fraction_stop: float = 0.85  # at least this share of blocks blank: stop forward
+    rows: tuple[float, float] = (0.75, 1.0)  # window: the bottom quarter (floor ~2.3-3 m) ...
+    cols: tuple[float, float] = (0.2, 0.8)  # ... central 60 % of the width
+    blank_fraction_stop: float = 0.9  # at least this share of blocks blank: stop forward
+    # the map contradicts a blank view when it is navigable along the camera axis this far
+    conflict_free_m: float = 2.5
+    check_range_m: float = 3.0  # ... (looked up to here); then its cells from withdraw_from_m
+    withdraw_from_m: float = 0.4  # to check_range_m within withdraw_half_deg of the axis are
+    withdraw_half_deg: float = 15.0  # no longer navigable (the surface is somewhere there)
 
     def __post_init__(self) -> None:
         if self.block_px < 4 or not math.isfinite(self.min_block_std) or self.min_block_std <= 0:
@@ -40,6 +45,9 @@ class BlankViewConfig:
                 raise ConfigError(f"blank_view.{name} must be 0 <= lo < hi <= 1")
         if not 0.0 < self.blank_fraction_stop <= 1.0:
             raise ConfigError("blank_view.blank_fraction_stop must be in (0, 1]")
+        if not 0 <= self.withdraw_from_m < self.conflict_free_m <= self.check_range_m:
+            raise ConfigError("blank_view: need 0 <= withdraw_from_m < conflict_free_m <= "
+                              "check_range_m")
 
 
 def block_std(grey: np.ndarray, block_px: int) -> np.ndarray:

@@ -34,6 +34,7 @@ class DecisionKind(enum.StrEnum):
     BACKWARD = TargetKind.BACKWARD.value
     FALLBACK = TargetKind.FALLBACK.value
     FRONTIER = "frontier"
+    LOOK = "look"  # (ours) turn on the spot towards a heading not yet looked at from here
     STATIC = "static"
     NONE = "none"  # nothing safe to do (or the static path is finished): hover
 
@@ -107,6 +108,38 @@ def decide_dynamic(maps: PlanningMaps, pose: DronePose, cfg: ExploreConfig) -> D
         deg, okind = choose_orientation(valid, good, pose.yaw_deg)
     return _finish(maps, cfg, pose, DecisionKind(target.kind.value), target.row, target.col,
                    deg, utility=target.utility, orientation=okind)
+
+
+def unlooked_heading(view_poses: np.ndarray, pose: DronePose, radius_m: float,
+                     sector_deg: float) -> float | None:
+    """(ours) The nearest heading (deg, a sector centre) that no camera view taken within
+    ``radius_m`` of here looked along, or None when every sector was covered. ``view_poses``
+    (N, 3): x, y, yaw (rad) of earlier views."""
+    n = max(1, round(360.0 / sector_deg))
+    seen = np.zeros(n, dtype=bool)
+    seen[0] = True  # the heading it looks along now
+    if len(view_poses):
+        near = np.hypot(view_poses[:, 0] - pose.x, view_poses[:, 1] - pose.y) <= radius_m
+        yaws = np.degrees(view_poses[near, 2]) - pose.yaw_deg
+        seen[np.rint(np.mod(yaws, 360.0) / (360.0 / n)).astype(int) % n] = True
+    if seen.all():
+        return None
+    order = sorted(range(n), key=lambda k: min(k, n - k))  # nearest to the current heading
+    k = next(k for k in order if not seen[k])
+    return pose.yaw_deg + math.remainder(k * 360.0 / n, 360.0)
+
+
+def decide_look(view_poses: np.ndarray, pose: DronePose, radius_m: float = 0.5,
+                sector_deg: float = 45.0) -> Decision:
+    """Turn on the spot to an unlooked heading (no translation: nothing unproven is crossed);
+    hover if every heading was looked at from here."""
+    deg = unlooked_heading(view_poses, pose, radius_m, sector_deg)
+    if deg is None:
+        return hover(pose)
+    d = signed_deg(deg)
+    turn = signed_deg(d - pose.yaw_deg)
+    rot = Rotation.ANTICLOCKWISE if turn >= 0 else Rotation.CLOCKWISE
+    return Decision(DecisionKind.LOOK, pose.x, pose.y, pose.z, d, Direction.FORWARD, rot)
 
 
 def decide_frontier(

@@ -10,6 +10,8 @@ obstacle or was seen free: one or two points below the threshold are no evidence
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -166,6 +168,31 @@ class OccupancyMap:
         self.free[fr, fc] = True
         self.version += changed
         return changed
+
+    def free_run_m(self, pose: DronePose, max_m: float) -> float:
+        """Length of the navigable run from the pose's cell along its heading (Algorithm 2
+        ray), at most ``max_m``; 0 off the grid."""
+        start = self.geometry.cell_of(pose.x, pose.y)
+        if not self.geometry.inside(*start):
+            return 0.0
+        n = int(max_m / self.geometry.resolution_m)
+        rows, cols, inside = ray_cells(self._table, self.geometry, start,
+                                       ray_directions(pose.yaw_deg, np.zeros(1)), n)
+        ok = (self.free[rows, cols] & ~self._obstacle[rows, cols] & inside)[0, 1:]
+        run = int(np.argmin(ok)) if not ok.all() else len(ok)
+        return min(run * self.geometry.resolution_m, max_m)
+
+    def withdraw_wedge(self, pose: DronePose, from_m: float, to_m: float, half_deg: float
+                       ) -> None:
+        """Cells between ``from_m`` and ``to_m`` within ``half_deg`` of the heading are no
+        longer free (nor proven to the floor)."""
+        xs, ys = self.geometry.centres()
+        dx, dy = xs - pose.x, ys - pose.y
+        r = np.hypot(dx, dy)
+        bearing = np.abs(np.angle(np.exp(1j * (np.arctan2(dy, dx) - pose.yaw))))
+        cut = (r >= from_m) & (r <= to_m) & (bearing <= math.radians(half_deg))
+        self.free[cut] = self.floor_proven[cut] = False
+        self.version += 1
 
     def count_looks(self, pose: DronePose, range_m: float) -> None:
         """(ours, issue 11) Every cell on the thesis's 81 rays within ``range_m``, up to the

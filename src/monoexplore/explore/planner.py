@@ -20,6 +20,7 @@ from monoexplore.explore.decision import (
     DecisionKind,
     decide_dynamic,
     decide_frontier,
+    decide_look,
     hover,
     signed_deg,
 )
@@ -59,6 +60,7 @@ class Planner:
         self._seq = 0
         self.last_decision: Decision | None = None
         self.decision_ms: list[float] = []
+        self._views = np.zeros((0, 3))  # x, y, yaw of the camera views integrated (look-around)
 
     # --- inputs -------------------------------------------------------------------------------
     def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
@@ -87,6 +89,10 @@ class Planner:
             return changed
 
     def _view(self, p: DronePose, seen: np.ndarray | None) -> bool:
+        last = self._views[-1] if len(self._views) else None
+        if last is None or math.hypot(p.x - last[0], p.y - last[1]) > 0.1 or abs(
+                math.remainder(p.yaw - last[2], math.tau)) > math.radians(10):
+            self._views = np.vstack([self._views, (p.x, p.y, p.yaw)])[-20000:]
         changed = self.occupancy.integrate_view(p, seen)
         self.occupancy.count_looks(p, self.config.frontier.look_range_m)
         return changed
@@ -142,6 +148,17 @@ class Planner:
             self.last_decision = decision
             return decision
 
+    def free_run_m(self, pose: PoseLike, max_m: float) -> float:
+        """How far the map is navigable straight along the pose's heading (up to max_m)."""
+        with self._lock:
+            return self.occupancy.free_run_m(as_pose(pose), max_m)
+
+    def withdraw_ahead(self, pose: PoseLike, from_m: float, to_m: float, half_deg: float
+                       ) -> None:
+        """The map was wrong ahead (a blank view): those cells are unknown again."""
+        with self._lock:
+            self.occupancy.withdraw_wedge(as_pose(pose), from_m, to_m, half_deg)
+
     def worth_looking_at(self) -> np.ndarray:
         """Unknown cells not yet looked at closely ``frontier.retire_looks`` times: frontiers
         border these; a plain wall, looked at and still unknown, stops being one."""
@@ -155,6 +172,10 @@ class Planner:
             d = decide_dynamic(maps, p, self.config)
             if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
                 d = decide_frontier(maps, self.worth_looking_at(), p, self.config)
+            if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
+                d = decide_look(self._views, p)
+                if d.kind is DecisionKind.LOOK:  # asked once: never again from here
+                    self._views = np.vstack([self._views, (p.x, p.y, math.radians(d.yaw_deg))])
             return d
         if kind is StrategyKind.NEAREST_FRONTIER:
             return decide_frontier(self.maps(), self.worth_looking_at(), p, self.config)

@@ -37,6 +37,7 @@ from monoexplore.mission.commands import (
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase
 from monoexplore.mission.nodes import (
+    BLANK_VIEW_CONFLICT,
     DRONE_COMMAND,
     NOTHING_TO_EXPLORE,
     SLAM_RESET,
@@ -94,7 +95,7 @@ class CommunicationNode:
         self._entered_ns = self._next_request_ns = 0
         self._hold: Waypoint | None = None
         self._airborne_once = False
-        self.cruise_z: float | None = None  # the height after autoInit: every task flies at it
+        self.cruise_z: float | None = None  # set after autoInit: every task flies at it
         self.odometry_m = 0.0  # navdata ground-speed path length (a sensor, not the EKF)
         self._odom_at_loss = 0.0
         self._nav_t: int | None = None
@@ -102,6 +103,8 @@ class CommunicationNode:
         self.took_off = self.started = False  # operator commands TAKEOFF / START accepted
         self._cmd_seq = 0
         self.points: Latest = bus.subscribe_latest("/slam/points")  # the metric map (gate)
+        self.blank_view_stops = 0
+        self._map_contradicted = False  # the camera saw a plain surface where the map is free
         self._planner_active = False  # the exploration node answered once (see _may_request)
         bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/drone/navdata", self._on_nav)
@@ -127,6 +130,8 @@ class CommunicationNode:
             self._answer, self._awaiting, self._planner_active = s, False, True
 
     def _on_event(self, e: Event) -> None:
+        if e.name == BLANK_VIEW_CONFLICT:
+            self._map_contradicted = self.sm.state is _S.MOVING
         if e.name == NOTHING_TO_EXPLORE and self._awaiting:
             # the first answer comes from a planner that had integrated no view yet (the
             # exploration node starts on the first request): it does not count to landing
@@ -243,7 +248,7 @@ class CommunicationNode:
         elif state is _S.SCALE_RECOVERY:
             self.task, self._awaiting, self._answer = None, False, None
             self.scale_recoveries += 1
-            self.scale_recovery.start(now_ns, self.fusion.current(now_ns))
+            self.scale_recovery.start(now_ns, self.fusion.current(now_ns), self.cruise_z)
         elif state is _S.LANDING:
             self.control.hover()
             self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
@@ -336,7 +341,8 @@ class CommunicationNode:
         if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
             self._airborne_once = True
         if out.status is StepStatus.DONE:
-            self.cruise_z = float(self.fusion.current(now_ns).position[2])
+            self.cruise_z = self.cfg.mission.cruise_height_m or float(
+                self.fusion.current(now_ns).position[2])
             self._fire(_E.INIT_DONE, now_ns)
         elif out.status is StepStatus.FAILED or self.flight_time_s(now_ns) > m.init_timeout_s:
             self._fire(_E.INIT_FAILED, now_ns)
@@ -393,9 +399,14 @@ class CommunicationNode:
             return
         self._remember(now_ns)
         assert self.task is not None
-        wp = self.task.update(self.fusion.current(now_ns), now_ns)
+        st = self.fusion.current(now_ns)
+        wp = self.task.update(st, now_ns)
         if wp is None:
             self._fire(_E.TARGET_REACHED, now_ns)
+        elif self._map_contradicted:  # a plain surface close ahead where the map was free
+            self._map_contradicted = False
+            self.blank_view_stops += 1
+            self._fire(_E.TASK_ABANDONED, now_ns, blank_view=True)
         elif (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.task_timeout_s:
             g = self.task.goal  # (ours) unreachable in time: do not ask for it again
             self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
@@ -426,9 +437,11 @@ class CommunicationNode:
         if self._tracking_lost():
             self._fire(_E.TRACKING_LOST, now_ns)
             return
-        rec = self.scale_recovery
+        rec, st, nav = self.scale_recovery, self.fusion.current(now_ns), self.nav.msg
+        alt = float(nav.altitude_m) if nav is not None and math.isfinite(nav.altitude_m) else None
+        height = None if alt is None else alt + st.ground_elevation_m
         before = rec.phase
-        wp = rec.step(now_ns, self.fusion.current(now_ns), self.scale_ok(now_ns))
+        wp = rec.step(now_ns, st, self.scale_ok(now_ns), height)
         if rec.phase is not before:
             self.bus.publish("/events", event(self.bus, "scale_recovery_step", {
                 "phase": rec.phase.value, "moves": rec.moves,
@@ -438,7 +451,7 @@ class CommunicationNode:
         elif rec.phase is ScalePhase.FAILED:
             self._fire(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
         elif wp is not None:
-            self.control.hold(wp, now_ns)
+            self.control.hold(wp, now_ns, rec.climb(alt, st.ground_elevation_m))
 
     def _landing(self, now_ns: int) -> None:
         timeout = (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.landing_timeout_s

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from monoexplore.bus import EncodeOptions, RecorderConfig
 from monoexplore.control.config import ControlConfig, TargetConfig
 from monoexplore.errors import ConfigError
+from monoexplore.explore.blank_view import BlankViewConfig
 from monoexplore.explore.config import ExploreConfig
 from monoexplore.fusion.config import DelayConfig, FusionConfig, MotionModelParams
 from monoexplore.mission.scale_recovery import ScaleRecoveryConfig
@@ -56,6 +57,9 @@ class MissionParams:
     battery_reserve_pct: float = 20.0  # land at this battery level (outcome "battery")
     max_flight_time_s: float | None = None  # land after this (outcome "time_limit")
     min_range_m: float = 0.45  # altimeter below this in flight: climb (never skim a desk top)
+    # (ours, issue 11) tasks fly at this height (None: wherever autoInit ended, 1.1-1.5 m);
+    # raycast.clear_max_height_m (0.9 m) proves cells navigable for this height
+    cruise_height_m: float | None = 1.1
     step_m: float = 0.5  # a move is flown through intermediate waypoints this far apart
     yaw_step_deg: float = 20.0  # and turns in steps of at most this (keeps PTAM tracking)
     pass_dist_m: float = 0.25  # an intermediate waypoint is passed within this ...
@@ -88,6 +92,8 @@ class MissionParams:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
         if self.max_flight_time_s is not None:
             _check_positive("max_flight_time_s", self.max_flight_time_s)
+        if self.cruise_height_m is not None:
+            _check_positive("cruise_height_m", self.cruise_height_m)
         if not 0 < self.coverage_sample_s <= 10.0:
             raise ConfigError("mission.coverage_sample_s must be in (0, 10] (DESIGN §4)")
         for name in ("lost_frames", "regained_frames", "nothing_retries"):
@@ -101,6 +107,7 @@ class FaultConfig:
 
     blackout_start_s: float | None = None  # camera frames black from this flight time ...
     blackout_duration_s: float = 2.0  # ... for this long
+    slam_reset_s: float | None = None  # drop the SLAM map at this flight time (a map reset)
 
     def __post_init__(self) -> None:
         _check_positive("faults.blackout_duration_s", self.blackout_duration_s)
@@ -118,5 +125,6 @@ class MissionConfig:
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
     scale_recovery: ScaleRecoveryConfig = field(default_factory=ScaleRecoveryConfig)
+    blank_view: BlankViewConfig = field(default_factory=BlankViewConfig)
     recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(
         encode=EncodeOptions(jpeg_quality=75)))  # (ours) 75: a third of q90's bytes

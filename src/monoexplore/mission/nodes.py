@@ -23,6 +23,7 @@ from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import PidController, Waypoint
 from monoexplore.drone.interface import Drone
 from monoexplore.explore import DronePose, Planner
+from monoexplore.explore.blank_view import BlankViewConfig, blank_fraction
 from monoexplore.explore.config import RayEnds
 from monoexplore.explore.decision import DecisionKind
 from monoexplore.fusion import SlamObservation, StateEstimator
@@ -49,6 +50,7 @@ from monoexplore.slam import Slam, SlamState, TrackResult
 _TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/altimeter"}
 DRONE_COMMAND, SLAM_RESET, NOTHING_TO_EXPLORE = "drone_command", "slam_reset", "nothing_to_explore"
 TASK_FAILED = "task_failed"  # tracking lost on the way: the target is not explorable either
+BLANK_VIEW_CONFLICT = "blank_view_conflict"  # a plain surface seen where the map was free
 
 
 def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
@@ -61,6 +63,7 @@ class DroneNode:
     def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None) -> None:
         self.bus, self.drone, self.faults = bus, drone, faults or FaultConfig()
         self.takeoff_ns: int | None = None
+        self._reset_done = False
         bus.subscribe("/cmd_vel", drone.send)
         bus.subscribe("/events", self._on_event)
 
@@ -83,7 +86,18 @@ class DroneNode:
         t = (stamp_ns - self.takeoff_ns) * 1e-9 - f.blackout_start_s
         return 0.0 <= t < f.blackout_duration_s
 
+    def _inject_reset(self) -> None:
+        """The ``slam_reset_s`` fault: the SLAM loses its map once, as after a failed
+        relocalisation (new map id, no scale, no alignment)."""
+        f = self.faults
+        if f.slam_reset_s is None or self.takeoff_ns is None or self._reset_done:
+            return
+        if (self.bus.clock.now_ns() - self.takeoff_ns) * 1e-9 >= f.slam_reset_s:
+            self._reset_done = True
+            self.bus.publish("/events", event(self.bus, SLAM_RESET, {"fault": True}))
+
     def step(self, duration_ns: int) -> None:
+        self._inject_reset()
         for m in self.drone.spin(duration_ns):
             if isinstance(m, Image) and self.blacked_out(m.header.stamp_ns):
                 m = Image(m.header, np.zeros_like(m.data))
@@ -99,6 +113,24 @@ def T_from_pose(p: PoseStamped) -> np.ndarray:
     T[:3, :3] = quat_to_matrix(p.orientation)
     T[:3, 3] = p.position
     return T
+
+
+class BlankViewNode:
+    """The blank-view cue (``explore/blank_view.py``) on the camera, at most every period."""
+
+    def __init__(self, bus: Bus, cfg: BlankViewConfig, period_ns: int = 100_000_000) -> None:
+        self.bus, self.cfg, self.period = bus, cfg, period_ns
+        self._last_ns = -(10**18)
+        bus.subscribe("/drone/image", self._on_image)
+
+    def _on_image(self, img: Image) -> None:
+        t = img.header.stamp_ns
+        if t - self._last_ns < self.period:
+            return
+        self._last_ns = t
+        f = blank_fraction(img.data, self.cfg)
+        self.bus.publish("/perception/blank_view", Event(Header(0, t, "camera"), "blank_view",
+                                                         {"blank_fraction": round(f, 3)}))
 
 
 class SlamNode:
@@ -283,6 +315,7 @@ class ControlNode:
         self.altimeter: Latest = bus.subscribe_latest("/drone/altimeter")
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
         self._raw: CmdVel | None = None
+        self._climb: float | None = None
         self.stale_hovers = self.low_climbs = 0
 
     def _too_low(self) -> bool:
@@ -293,17 +326,20 @@ class ControlNode:
         return flying and a is not None and np.isfinite(a.range_m) and a.range_m < (
             self.min_range_m)
 
-    def hold(self, wp: Waypoint, now_ns: int) -> None:
+    def hold(self, wp: Waypoint, now_ns: int, climb: float | None = None) -> None:
+        """Fly to ``wp`` with the PID; ``climb`` (ours) replaces its climb command (the scale
+        recovery steers height on the altimeter alone, not on a filter it cannot trust)."""
         self._raw = None
+        self._climb = climb
         if self.pid.target != wp:
             self.pid.set_target(wp, now_ns)
 
     def hover(self) -> None:
-        self._raw = None
+        self._raw, self._climb = None, None
         self.pid.clear_target()
 
     def send(self, cmd: CmdVel) -> None:
-        self._raw = cmd
+        self._raw, self._climb = cmd, None
 
     def tick(self, now_ns: int) -> CmdVel:
         if not self.live.check(now_ns).ok:
@@ -313,6 +349,8 @@ class ControlNode:
             cmd = self._raw
         else:
             cmd = self.pid.update(self.fusion.predicted(now_ns), now_ns)
+            if self._climb is not None and self.pid.target is not None:
+                cmd = CmdVel(cmd.linear_x, cmd.linear_y, self._climb, cmd.angular_z)
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
             cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
@@ -324,7 +362,8 @@ class ExplorationNode:
     """The exploration manager (thesis §5.2-5.3) on the bus: answers DRONE_HOVERING with a
     SENDING_ACTION (or a ``nothing_to_explore`` event), marks DRONE_AVOIDING poses."""
 
-    def __init__(self, bus: Bus, planner: Planner, view_period_ns: int) -> None:
+    def __init__(self, bus: Bus, planner: Planner, view_period_ns: int,
+                 blank_view: BlankViewConfig | None = None) -> None:
         self.bus, self.planner, self.period = bus, planner, view_period_ns
         self.pose: Latest = bus.subscribe_latest("/ekf/pose")
         self.status: Latest = bus.subscribe_latest("/slam/status")
@@ -337,6 +376,9 @@ class ExplorationNode:
         self.archive = np.zeros((0, 3))
         self._cloud = np.zeros((0, 3))
         self.origin: Latest = bus.subscribe_latest("/slam/view_origin")
+        self.blank_view = blank_view or BlankViewConfig()
+        self.conflicts = 0
+        bus.subscribe("/perception/blank_view", self._on_blank)
         bus.subscribe("/slam/points", self._on_cloud)
         bus.subscribe("/slam/view_points", self._on_seen)
         bus.subscribe("/ekf/pose", self._on_pose)
@@ -373,6 +415,23 @@ class ExplorationNode:
         view = camera_view_pose(o)
         self.planner.update(pose=view, seen=c)
         self.planner.update(pose=view)  # visited: where the camera was
+
+    def _on_blank(self, e: Event) -> None:
+        """Safety never trusts the map (issue 11): the camera sees no floor texture low ahead
+        -- a plain surface within ~2.3 m -- while the map says the way ahead is free further
+        than that. The map is wrong there: its free cells ahead are withdrawn, and the
+        communication node stops the task in flight (``blank_view_conflict``)."""
+        c, o = self.blank_view, self.origin.msg
+        if e.detail["blank_fraction"] < c.blank_fraction_stop or o is None:
+            return
+        view = camera_view_pose(o)
+        run = self.planner.free_run_m(view, c.check_range_m)
+        if run < c.conflict_free_m:
+            return
+        self.conflicts += 1
+        self.planner.withdraw_ahead(view, c.withdraw_from_m, c.check_range_m, c.withdraw_half_deg)
+        self.bus.publish("/events", event(self.bus, BLANK_VIEW_CONFLICT, {
+            "blank_fraction": e.detail["blank_fraction"], "free_run_m": round(run, 2)}))
 
     def _on_event(self, e: Event) -> None:
         if e.name == FusionEvent.MAP_RESET:

@@ -39,6 +39,7 @@ from monoexplore.mission.communication import CommunicationNode
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
 from monoexplore.mission.nodes import (
+    BlankViewNode,
     ControlNode,
     DroneNode,
     ExplorationNode,
@@ -61,13 +62,15 @@ class Mission:
         self.bus = Bus(drone.clock, mission_registry())
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
         self.drone_node = DroneNode(self.bus, drone, config.faults)
+        self.blank_view = BlankViewNode(self.bus, config.blank_view)
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
                                   m.max_mapping_lag_ms * _MS, m.view_period_ms * _MS)
         est = StateEstimator(config.fusion)
         self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS,
                                  config.scale_recovery.max_relative_std)
         self.planner = Planner(config.explore)
-        self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS)
+        self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS,
+                                           config.blank_view)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
                                    m.min_range_m)
         self.comm = CommunicationNode(self.bus, self.fusion, self.control, config, auto_start)

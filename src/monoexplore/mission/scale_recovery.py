@@ -29,8 +29,12 @@ class ScaleRecoveryConfig:
     max_height_m: float = 2.0  # nor above this (autoInit's ceiling guard)
     reach_m: float = 0.12  # a vertical target counts as reached within this
     settle_s: float = 1.0  # hover first: the SLAM tracks the new map before moving
-    move_timeout_s: float = 6.0  # a move that does not arrive by then turns back
+    move_timeout_s: float = 10.0  # a move that does not arrive by then turns back (descents
+    # are slow: the AR.Drone's descent rate is limited, tum_ardrone's PID drops at -0.25)
     trusted_hold_s: float = 1.0  # trusted for this long (continuously) = recovered
+    climb_gain: float = 1.0  # climb command per metre of altimeter error (height control on
+    max_climb: float = 0.5  # the altimeter alone: the filter's vertical velocity may be wrong
+    max_descent: float = -0.3  # while the scale is bad, and its D term then stalls the move)
     timeout_s: float = 40.0  # not recovered by then: fail (the mission lands)
 
 
@@ -90,10 +94,13 @@ class ScaleRecovery:
         self._t0 = self._entered = 0
         self._trusted_since: int | None = None
 
-    def start(self, now_ns: int, state: FilterState) -> None:
+    def start(self, now_ns: int, state: FilterState, base_z: float | None = None) -> None:
+        """Hold here; excite between ``base_z`` (default: the current height; the mission
+        passes its cruise height) and ``move_m`` above it."""
         p = state.position
-        self.anchor = Waypoint(float(p[0]), float(p[1]), float(p[2]), state.yaw)
-        self.high, self.low = excitation_heights(float(p[2]), self.config)
+        z = float(p[2]) if base_z is None else float(base_z)
+        self.anchor = Waypoint(float(p[0]), float(p[1]), z, state.yaw)
+        self.high, self.low = excitation_heights(z, self.config)
         self.moves, self._t0, self._trusted_since = 0, now_ns, None
         self._go(ScaleInput.START, now_ns)
 
@@ -113,6 +120,7 @@ class ScaleRecovery:
         return Waypoint(a.x, a.y, z, a.yaw)
 
     def _input(self, now_ns: int, z: float, trusted: bool) -> ScaleInput | None:
+        """``z``: the height the moves are judged by (the altimeter's, when there is one)."""
         c, since = self.config, (now_ns - self._entered) * 1e-9
         self._trusted_since = (self._trusted_since or now_ns) if trusted else None
         if trusted and (now_ns - self._trusted_since) * 1e-9 >= c.trusted_hold_s:
@@ -126,13 +134,26 @@ class ScaleRecovery:
             return ScaleInput.ARRIVED
         return None
 
-    def step(self, now_ns: int, state: FilterState, trusted: bool) -> Waypoint | None:
-        """Advance one control period; the waypoint to hold (None once DONE / FAILED)."""
+    def step(self, now_ns: int, state: FilterState, trusted: bool,
+             height_m: float | None = None) -> Waypoint | None:
+        """Advance one control period; the waypoint to hold (None once DONE / FAILED).
+        ``height_m``: the measured height over the floor (default: the filter's z)."""
         if self.phase in (ScalePhase.SETTLE, ScalePhase.UP, ScalePhase.DOWN):
-            inp = self._input(now_ns, float(state.position[2]), trusted)
+            z = float(state.position[2]) if height_m is None else float(height_m)
+            inp = self._input(now_ns, z, trusted)
             if inp is not None:
                 self._go(inp, now_ns)
         return self.target()
+
+    def climb(self, altimeter_m: float | None, ground_elevation_m: float = 0.0) -> float | None:
+        """The climb command towards this phase's height, from the altimeter reading (height
+        over the floor = range + the ground elevation under the drone); None without one."""
+        wp = self.target()
+        if wp is None or altimeter_m is None or not np.isfinite(altimeter_m):
+            return None
+        c = self.config
+        u = c.climb_gain * (wp.z - (altimeter_m + ground_elevation_m))
+        return float(min(c.max_climb, max(c.max_descent, u)))
 
     def elapsed_s(self, now_ns: int) -> float:
         return (now_ns - self._t0) * 1e-9

@@ -38,6 +38,12 @@ VIEW_POINTS = TopicSpec(
     subscribers=("explore",),
     description="/slam/seen in the map frame: the free-space rays end at these points")
 
+BLANK_VIEW = TopicSpec(
+    "/perception/blank_view", Event, 10.0, True, None, publisher="perception",
+    subscribers=("communication",),
+    description="share of textureless blocks in the bottom-centre of the image (issue 11): "
+                "a plain surface close ahead")
+
 GROUND_COMMAND = TopicSpec(
     "/ground/command", Event, None, True, None, publisher="station, cli, communication",
     subscribers=("communication", "station"),
@@ -47,4 +53,5 @@ GROUND_COMMAND = TopicSpec(
 
 def mission_registry() -> TopicRegistry:
     return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH,
-                                       GROUND_COMMAND, SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS)
+                                       GROUND_COMMAND, SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS,
+                                       BLANK_VIEW)

@@ -15,7 +15,6 @@ Pipeline per frame (:meth:`MujocoRenderer.render`):
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -289,5 +288,9 @@ class MujocoRenderer:
         self.close()
 
     def __del__(self) -> None:
-        with contextlib.suppress(Exception):  # interpreter shutdown: nothing left to do
+        # no module globals here (``contextlib`` may already be gone at interpreter shutdown,
+        # which printed "Exception ignored in MujocoRenderer.__del__" after every render)
+        try:  # noqa: SIM105 -- shutdown: nothing left to free or report
             self.close()
+        except Exception:
+            pass
