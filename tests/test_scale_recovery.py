@@ -125,13 +125,13 @@ def _comm():
     return clock, bus, comm, fusion, states
 
 
-def _good_frames(bus: Bus, t_ns: int) -> None:
+def _good_frames(bus: Bus, t_ns: int, quality: str = "good") -> None:
     bus.publish("/slam/status", Event(Header(0, t_ns, "slam"), "slam_track", {
-        "quality": "good", "state": "tracking", "map_id": 1, "tracked": 200,
+        "quality": quality, "state": "tracking", "map_id": 1, "tracked": 200,
         "has_pose": False, "events": []}))
 
 
-def _run(clock, bus, comm, seconds: float, t0: int = 0) -> int:
+def _run(clock, bus, comm, seconds: float, t0: int = 0, quality: str = "good") -> int:
     t = t0
     for _ in range(int(seconds * 50)):
         t += 20 * MS
@@ -139,7 +139,7 @@ def _run(clock, bus, comm, seconds: float, t0: int = 0) -> int:
         bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
                                               90.0, FlightState.HOVERING))
         bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
-        _good_frames(bus, t)
+        _good_frames(bus, t, quality)
         comm.tick(t)
     return t
 
@@ -180,3 +180,14 @@ def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight(
     assert comm.sm.state is MissionState.SCALE_RECOVERY and comm.task is None
     assert comm.unscaled_flight_s <= 0.021  # at most the one tick that saw the loss
     assert comm.sm.history[-1][2] is MissionEvent.SCALE_UNTRUSTED
+
+
+def test_hovering_on_poor_tracking_turns_on_the_spot_instead_of_waiting() -> None:
+    clock, bus, comm, _fusion, _states = _comm()
+    _run(clock, bus, comm, 3.0, quality="poor")
+    assert comm.sm.state is MissionState.HOVERING  # not yet: poor for 3 s only
+    _run(clock, bus, comm, 1.5, int(3e9), quality="poor")
+    assert comm.sm.state is MissionState.MOVING and comm.poor_turns == 1
+    wps = comm.task.waypoints
+    assert {(w.x, w.y) for w in wps} == {(0.5, -0.3)}  # no translation
+    assert wps[-1].yaw == pytest.approx(np.radians(45.0))

@@ -54,7 +54,7 @@ from monoexplore.mission.state_machine import (
     MissionState,
     MissionStateMachine,
 )
-from monoexplore.mission.tasks import WaypointSequence, task_waypoints
+from monoexplore.mission.tasks import WaypointSequence, task_waypoints, yaw_steps
 
 _E, _S = MissionEvent, MissionState
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
@@ -104,6 +104,8 @@ class CommunicationNode:
         self._cmd_seq = 0
         self.points: Latest = bus.subscribe_latest("/slam/points")  # the metric map (gate)
         self.blank_view_stops = 0
+        self._poor_since: int | None = None  # tracking not good (but not lost) since
+        self.poor_turns = 0
         self._map_contradicted = False  # the camera saw a plain surface where the map is free
         self._planner_active = False  # the exploration node answered once (see _may_request)
         bus.subscribe(GROUND_COMMAND, self._on_command)
@@ -117,6 +119,10 @@ class CommunicationNode:
         q = s.detail["quality"]
         self._slam_state = s.detail["state"]
         self._good = self._good + 1 if q == "good" and self._slam_state == "tracking" else 0
+        if self._good:
+            self._poor_since = None
+        elif self._poor_since is None:
+            self._poor_since = s.header.stamp_ns
         self._lost = self._lost + 1 if q == "lost" else 0
 
     def _on_nav(self, n: Navdata) -> None:
@@ -360,6 +366,8 @@ class CommunicationNode:
             self._fire_untrusted(now_ns)
             return
         self._remember(now_ns)
+        if self._answer is None and self._poor_turn(now_ns):
+            return
         if self._answer is not None:
             st = self.fusion.current(now_ns)
             m = self.cfg.mission
@@ -384,6 +392,24 @@ class CommunicationNode:
         elif self._may_request(now_ns):
             self._awaiting = True
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
+
+    def _poor_turn(self, now_ns: int) -> bool:
+        """(ours, issue 11) Tracking poor, not lost, for ``poor_turn_after_s`` while hovering:
+        no request can be made, so turn on the spot by ``poor_turn_deg`` (no translation on a
+        dead-reckoned pose) towards texture, instead of hovering on for minutes."""
+        m = self.cfg.mission
+        if (not self.started or self._poor_since is None or self._awaiting
+                or (now_ns - self._poor_since) * 1e-9 < m.poor_turn_after_s):
+            return False
+        st = self.fusion.current(now_ns)
+        yaw1 = st.yaw + math.radians(m.poor_turn_deg)
+        wps = [Waypoint(*st.position, y) for y in yaw_steps(st.yaw, yaw1, Rotation.ANTICLOCKWISE,
+                                                            math.radians(m.yaw_step_deg))]
+        self.task = WaypointSequence(wps, self.cfg.control.target, m.pass_dist_m,
+                                     math.radians(m.pass_yaw_deg))
+        self._poor_since, self.poor_turns = now_ns, self.poor_turns + 1
+        self._fire(_E.TASK_RECEIVED, now_ns, poor_tracking_turn=True)
+        return True
 
     def _fire_untrusted(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)

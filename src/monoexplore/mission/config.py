@@ -73,6 +73,8 @@ class MissionParams:
     recovery_spacing_m: float = 0.3  # good-tracking positions remembered this far apart
     max_blind_travel_m: float = 2.5  # navdata odometry during a recovery beyond this -> land
     recovery_wait_s: float = 3.0  # hover at each recovery point waiting to relocalise
+    poor_turn_after_s: float = 4.0  # (ours) hovering with poor tracking this long: turn ...
+    poor_turn_deg: float = 45.0  # ... on the spot this much (anticlockwise)
     nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
     nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land
@@ -85,7 +87,7 @@ class MissionParams:
                      "cloud_period_ms", "max_mapping_lag_ms", "step_m", "yaw_step_deg",
                      "pass_dist_m", "pass_yaw_deg", "task_timeout_s", "image_stale_s",
                      "recovery_timeout_s", "recovery_spacing_m", "max_blind_travel_m",
-                     "recovery_wait_s", "nothing_wait_s",
+                     "recovery_wait_s", "nothing_wait_s", "poor_turn_after_s", "poor_turn_deg",
                      "navdata_land_after_s", "landing_timeout_s", "init_timeout_s"):
             _check_positive(name, getattr(self, name))
         if not 0.0 <= self.battery_reserve_pct < 100.0:
