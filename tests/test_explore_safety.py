@@ -112,3 +112,14 @@ def test_the_exploration_node_flags_a_map_the_camera_contradicts() -> None:
     bus.publish("/perception/blank_view", blank)
     assert seen == [BLANK_VIEW_CONFLICT] and node.conflicts == 1
     assert not planner.occupancy.free[20, 12:30].any()
+
+
+def test_the_altimeter_proves_the_floor_below() -> None:
+    occ = OccupancyMap(GRID, RaycastConfig())
+    occ.prove_floor(1.05, 2.05, 0.12)  # cell (20, 10)'s centre and its 4 neighbours (0.1 m)
+    rows, cols = np.nonzero(occ.floor_proven)
+    assert sorted(zip(rows.tolist(), cols.tolist(), strict=True)) == [
+        (19, 10), (20, 9), (20, 10), (20, 11), (21, 10)]
+    assert (occ.free == occ.floor_proven).all() and occ.data()[20, 10] == 0
+    occ.prove_floor(-5.0, -5.0, 0.12)  # off the grid: nothing
+    assert occ.floor_proven.sum() == 5

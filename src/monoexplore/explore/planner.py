@@ -148,6 +148,12 @@ class Planner:
             self.last_decision = decision
             return decision
 
+    def prove_floor(self, x: float, y: float, radius_m: float) -> None:
+        """An altimeter reading of the floor below (x, y): the cells within radius_m are free
+        to the floor (and navigable)."""
+        with self._lock:
+            self.occupancy.prove_floor(x, y, radius_m)
+
     def free_run_m(self, pose: PoseLike, max_m: float) -> float:
         """How far the map is navigable straight along the pose's heading (up to max_m)."""
         with self._lock:

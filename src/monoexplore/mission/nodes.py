@@ -415,6 +415,15 @@ class ExplorationNode:
         view = camera_view_pose(o)
         self.planner.update(pose=view, seen=c)
         self.planner.update(pose=view)  # visited: where the camera was
+        self._floor_below(view)
+
+    def _floor_below(self, view: DronePose) -> None:
+        """(ours, issue 11) The ultrasound sees the floor straight below (its range equals the
+        height over the take-off floor): nothing stands in the cells under the drone."""
+        a = self.alt.msg
+        if a is None or not np.isfinite(a.range_m) or abs(a.range_m - view.z) > 0.1:
+            return
+        self.planner.prove_floor(view.x, view.y, 0.15)
 
     def _on_blank(self, e: Event) -> None:
         """Safety never trusts the map (issue 11): the camera sees no floor texture low ahead
