@@ -166,6 +166,16 @@ def _seeds(text: str) -> list[int]:
                                          f"{text!r}") from None
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
 def _nonnegative_int(text: str) -> int:
     if not text.isascii() or not text.isdigit():
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
@@ -225,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("record", help="fly a scripted trajectory and record a EuRoC dataset")
     s.add_argument("--room", required=True, help=room_help)
     s.add_argument("--trajectory", required=True, choices=["survey", "rotation", "init"])
-    s.add_argument("--seconds", type=float, default=60.0)
+    s.add_argument("--seconds", type=_positive_float, default=60.0)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="dataset folder to create")
     s.set_defaults(func=cmd_record)

@@ -8,6 +8,7 @@ import dataclasses
 from pathlib import Path
 
 from monoexplore.bus import Bus, read_recording, scan_recording
+from monoexplore.bus.errors import RecordingError
 from monoexplore.clock import SimClock
 from monoexplore.errors import DatasetError
 from monoexplore.explore import Planner
@@ -54,6 +55,8 @@ def replay_run(mcap_path: str | Path, explore: ExploreConfig | None = None) -> d
     if not path.is_file():
         raise DatasetError(f"recording {path} does not exist")
     info = scan_recording(path)
+    if info.message_count == 0:  # not an MCAP, or one cut before its first message
+        raise RecordingError(f"{path} holds no recorded messages: not a monoexplore recording")
     meta = info.metadata.get("monoexplore", {})
     cfg = explore or MissionConfig().explore
     if explore is None and "strategy" in meta:
