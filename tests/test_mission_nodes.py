@@ -179,11 +179,13 @@ def test_exploration_node_reports_nothing_to_explore_without_a_map():
     bus.subscribe("/planner/strategy", lambda s: answers.append(s.degree)
                   if s.drone_state is DroneState.SENDING_ACTION else None)
     bus.publish("/ekf/pose", pose_msg(0.0, 0.0, 0))
-    for _ in range(7):  # nothing known: turn on the spot, each heading once (issue 11) ...
+    for _ in range(3 * 7):  # nothing known: hover twice, then turn on the spot (issue 11);
+        bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))  # each once
+    assert sorted(answers) == [-135, -90, -45, 45, 90, 135, 180]
+    assert [e.name for e in events] == [NOTHING_TO_EXPLORE] * 14
+    for _ in range(3):
         bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))
-    assert sorted(answers) == [-135, -90, -45, 45, 90, 135, 180] and not events
-    bus.publish("/planner/strategy", request(DroneState.DRONE_HOVERING))
-    assert [e.name for e in events] == [NOTHING_TO_EXPLORE]  # ... then nothing is left
+    assert len(answers) == 7 and len(events) == 17  # ... then nothing is left
 
 
 def comm_with(params: MissionParams):

@@ -191,7 +191,8 @@ class TargetConfig:
     # keeps this far from it, and a path this far (or as far as the drone already is)
     unknown_clearance_m: float = 0.5
     path_unknown_clearance_m: float = 0.35
-    frontier_fallback: bool = True  # (ours) no FFC target: fly to the nearest frontier
+    frontier_fallback: bool = True  # (ours) no FFC target: fly to the nearest frontier,
+    look_after_nones: int = 2  # then, after this many "nothing" answers, look around
 
     def __post_init__(self) -> None:
         for name in ("safety_distance_m", "fov_sector_deg", "forward_sector_deg",

@@ -61,6 +61,7 @@ class Planner:
         self.last_decision: Decision | None = None
         self.decision_ms: list[float] = []
         self._views = np.zeros((0, 3))  # x, y, yaw of the camera views integrated (look-around)
+        self._none_streak = 0  # "nothing" decisions in a row (look-around after a few)
 
     # --- inputs -------------------------------------------------------------------------------
     def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
@@ -165,6 +166,19 @@ class Planner:
         with self._lock:
             self.occupancy.withdraw_wedge(as_pose(pose), from_m, to_m, half_deg)
 
+    def _look_around(self, p: DronePose) -> Decision:
+        """Nothing to fly to: first hover and let the map grow (a pure rotation can lose a
+        monocular tracker); after ``look_after_nones`` such answers from here, turn on the
+        spot to a heading not yet looked along from here (each at most once)."""
+        self._none_streak += 1
+        if self._none_streak <= self.config.targets.look_after_nones:
+            return hover(p)
+        d = decide_look(self._views, p)
+        if d.kind is DecisionKind.LOOK:  # asked once: never again from here
+            self._views = np.vstack([self._views, (p.x, p.y, math.radians(d.yaw_deg))])
+            self._none_streak = 0
+        return d
+
     def worth_looking_at(self) -> np.ndarray:
         """Unknown cells not yet looked at closely ``frontier.retire_looks`` times: frontiers
         border these; a plain wall, looked at and still unknown, stops being one."""
@@ -179,9 +193,9 @@ class Planner:
             if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
                 d = decide_frontier(maps, self.worth_looking_at(), p, self.config)
             if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
-                d = decide_look(self._views, p)
-                if d.kind is DecisionKind.LOOK:  # asked once: never again from here
-                    self._views = np.vstack([self._views, (p.x, p.y, math.radians(d.yaw_deg))])
+                d = self._look_around(p)
+            else:
+                self._none_streak = 0
             return d
         if kind is StrategyKind.NEAREST_FRONTIER:
             return decide_frontier(self.maps(), self.worth_looking_at(), p, self.config)
