@@ -46,6 +46,7 @@ class SynthConfig:
     floor: Callable[[float, float], float] = lambda x, y: 0.0
     vision: Callable[[float], TrackingQuality] = lambda t: TrackingQuality.GOOD
     remap_at_s: float | None = None  # the SLAM starts a new map (new frame and scale) then
+    return_at_s: float | None = None  # and relocalises back into the first map then
     dt_truth_s: float = 0.001
     seed: int = 0
 
@@ -155,9 +156,14 @@ class SynthDrone:
         w = rng.normal(0, c.sigma_slam_rot, 3)
         T[:3, :3] = T[:3, :3] @ rot_z(w[2]) @ rot_y(w[1]) @ rot_x(w[0])
         map_id = 0
-        if c.remap_at_s is not None and self.t_ns * 1e-9 >= c.remap_at_s:
+        t = self.t_ns * 1e-9
+        if c.remap_at_s is not None and t >= c.remap_at_s and not (
+                c.return_at_s is not None and t >= c.return_at_s):
             map_id = 1
+            self._G0 = getattr(self, "_G0", self.G)
             self.G = (c.slam_scale * 0.6, rot_z(-1.2) @ rot_y(0.1), np.array([-1.0, 0.5, 0.2]))
+        elif hasattr(self, "_G0"):
+            self.G = self._G0  # back in the first map: its frame and scale
         s, R, t = self.G
         T_slam = make_T(R.T @ T[:3, :3], R.T @ (T[:3, 3] - t) / s)
         return SlamObservation(self.t_ns, T_slam, c.vision(self.t_ns * 1e-9), map_id)

@@ -21,7 +21,13 @@ from monoexplore.explore import (
     Planner,
     StrategyKind,
 )
-from monoexplore.explore.config import FreeSpaceMode, GridConfig, RaycastConfig, RayEnds
+from monoexplore.explore.config import (
+    FreeSpaceMode,
+    GridConfig,
+    RaycastConfig,
+    RayEnds,
+    TargetConfig,
+)
 from monoexplore.geometry.transforms import rpy_to_quat
 from monoexplore.messages import (
     Direction,
@@ -40,8 +46,12 @@ MAP_RAYS = RaycastConfig(rays_to=RayEnds.MAP, near_range_m=1.0, clear_max_height
                          report_max_height_m=0.7)
 
 
+# ... and without issue 11's clearances from unknown space (tests/test_explore_safety.py)
+LOOSE = TargetConfig(unknown_clearance_m=0.0, path_unknown_clearance_m=0.0)
+
+
 def _planner(**kw) -> Planner:
-    return Planner(ExploreConfig(grid=SMALL, **{"raycast": MAP_RAYS, **kw}))
+    return Planner(ExploreConfig(grid=SMALL, **{"raycast": MAP_RAYS, "targets": LOOSE, **kw}))
 
 
 def _brute_clearance_m(planner: Planner, x: float, y: float) -> float:
@@ -152,7 +162,8 @@ def test_dra_method_and_yaml_style_config() -> None:
     assert thesis.raycast.mode is FreeSpaceMode.FOV_RAYS
     assert ExploreConfig().raycast.mode is FreeSpaceMode.POINT_RAYS
     for bad in ({"mode": "voxels"}, {"near_range_m": -1.0}, {"end_margin_cells": 1.5},
-                {"floor_min_m": 0.9}, {"clear_max_height_m": 0.0}):
+                {"floor_min_m": 2.0}, {"clear_max_height_m": 0.0},
+                {"report_max_height_m": 1.5}):
         with pytest.raises(ConfigError, match="raycast"):
             from_mapping(ExploreConfig, {"raycast": bad})
 

@@ -36,7 +36,7 @@ def test_only_the_points_this_frame_measured_end_rays() -> None:
 
 
 def test_navigable_is_not_reported_free_until_proven_to_the_floor() -> None:
-    """z_i = 1 - i/30 along the ray to the floor 3 m ahead: cells crossed at <= 0.9 m are
+    """z_i = 1 - i/30 along the ray to the floor 3 m ahead: cells crossed at <= 0.94 m are
     navigable, only those crossed at <= 0.25 m are published free."""
     occ = OccupancyMap(GRID, RaycastConfig(end_margin_cells=0))
     end = _floor(3.55)  # cell (20, 35): 30 cells ahead
@@ -44,7 +44,7 @@ def test_navigable_is_not_reported_free_until_proven_to_the_floor() -> None:
     occ.integrate_view(CAM, seen=end)
     nav = np.nonzero(occ.free[20])[0]
     rep = np.nonzero(occ.floor_proven[20])[0]
-    assert nav.min() == 5 + 3 and rep.min() == 5 + 23  # i >= 3 (z <= 0.9), i >= 23 (z <= 0.25)
+    assert nav.min() == 5 + 2 and rep.min() == 5 + 23  # i >= 2 (z <= 0.94), i >= 23 (<= 0.25)
     data = occ.data()
     assert data[20, 5 + 10] == -1 and data[20, 5 + 25] == 0  # navigable only / proven free
 

@@ -153,6 +153,22 @@ def test_a_new_slam_map_is_aligned_again() -> None:
     assert np.linalg.norm(st.position - d.truth_at(st.stamp_ns)[:3]) < 0.15
 
 
+def test_relocalising_back_into_a_known_map_takes_its_alignment_back() -> None:
+    """Issue 11: the atlas relocalises into the first map again (map id 1 -> 0): that map's
+    frame and scale never changed, so its alignment returns at once, with no new climb."""
+    d, est, events = _fly(_sc(16, remap_at_s=9.0, return_at_s=16.0), 20.0,
+                          plan=lambda k: _bob(k) if k < 16 / 0.02 else CmdVel())
+    resets = [e for e in events if e.name == FusionEvent.MAP_RESET]
+    assert [e.detail["known_map"] for e in resets] == [False, True]
+    back = events.index(resets[1])
+    aligned = next(e for e in events[back:] if e.name == FusionEvent.ALIGNED)
+    assert aligned.detail["restored"] and aligned.header.stamp_ns == resets[1].header.stamp_ns
+    st = est.current_state(d.t_ns)
+    assert st.mode is EstimatorMode.VISUAL  # fusing again on the old map, hovering
+    assert abs(st.scale / d.cfg.slam_scale - 1.0) < 0.05
+    assert np.linalg.norm(st.position - d.truth_at(st.stamp_ns)[:3]) < 0.15
+
+
 def test_recalibrate_height_pulls_a_wrong_slam_height_back() -> None:
     """A SLAM alignment that is 0.6 m too low drags the estimate down against the altimeter
     (thesis §5.3); recalibrating to the altimeter moves the estimate and the alignment back."""

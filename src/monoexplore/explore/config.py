@@ -113,9 +113,11 @@ class RaycastConfig:
     fov_deg: float = 80.0  # thesis: 40 deg left to 40 deg right
     ray_step_deg: float = 1.0  # thesis: one ray per degree (fov_rays)
     max_range_m: float | None = None  # thesis: rays run to the end of the grid
-    # (ours) a ray this low proves a cell navigable at the ~1.1 m cruise height (hull bottom
-    # 1.04 m): nothing there reaches within 0.14 m of it
-    clear_max_height_m: float = 0.9
+    # (ours) a ray this low proves a cell navigable at the 1.1 m cruise height: nothing there
+    # reaches within 0.10 m of the hull's bottom (1.04 m). With the camera's lowest ray at
+    # 25.7 deg, cruise - 0.16 m is the largest margin that still proves the cells just ahead
+    # of the visited square (a taller margin leaves an unproven gap there after every turn)
+    clear_max_height_m: float = 0.94
     # (ours, issue 11) a ray this low proves a cell empty down to the floor: only such cells
     # are published free (low plain furniture, 0.3 m and up, is never reported free)
     report_max_height_m: float = 0.25

@@ -96,7 +96,7 @@ class DistanceMaps:
         self.obstacle_m = np.zeros((0, 0))
         self.unknown_m = np.zeros((0, 0))
 
-    def update(self, obstacle: np.ndarray, unknown: np.ndarray, version: int) -> bool:
+    def update(self, obstacle: np.ndarray, unknown: np.ndarray, version: object) -> bool:
         """Recompute if ``version`` is new; True if it did."""
         if version == self.version:
             return False

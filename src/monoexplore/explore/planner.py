@@ -129,8 +129,11 @@ class Planner:
     def maps(self) -> PlanningMaps:
         """Snapshot of the layers a decision reads (distance maps refreshed if stale)."""
         with self._lock:
-            occ = self.occupancy
-            self.distances.update(occ.obstacle, occ.unknown, occ.version)
+            occ, visited = self.occupancy, self.visited.visited
+            # the drone's own trail is not unknown space: it flew there (issue 11: a start cell
+            # counted as unknown let any path hug unknown space, a proven one blocked it)
+            self.distances.update(occ.obstacle, occ.unknown & ~visited,
+                                  (occ.version, int(visited.sum())))
             cap = grid_diagonal_m(occ.geometry)
             return PlanningMaps(
                 occ.geometry, self._table, occ.obstacle.copy(), occ.known_free,
@@ -183,7 +186,8 @@ class Planner:
         """Unknown cells not yet looked at closely ``frontier.retire_looks`` times: frontiers
         border these; a plain wall, looked at and still unknown, stops being one."""
         occ = self.occupancy
-        return occ.unknown & (occ.looks < self.config.frontier.retire_looks)
+        return occ.unknown & ~self.visited.visited & (
+            occ.looks < self.config.frontier.retire_looks)
 
     def _plan(self, p: DronePose) -> Decision:
         kind = self.config.strategy

@@ -107,8 +107,11 @@ def path_blocked(
     cell itself never blocks."""
     r0, c0 = rows[0, 0], cols[0, 0]
     near = maps.dist_obj_m[rows, cols] < min(clearance_m, maps.dist_obj_m[r0, c0])
-    if unknown_clearance_m > 0:
-        near |= maps.dist_unk_m[rows, cols] < min(unknown_clearance_m, maps.dist_unk_m[r0, c0])
+    if unknown_clearance_m > 0:  # beyond the drone's own half metre (a fresh view's free
+        # wedge is narrowest at the camera: its sides there are unknown by geometry alone)
+        unk = maps.dist_unk_m[rows, cols] < min(unknown_clearance_m, maps.dist_unk_m[r0, c0])
+        unk[:, : round(0.5 / maps.geometry.resolution_m) + 1] = False
+        near |= unk
     blocked = ~inside | blocked_cell[rows, cols] | near
     blocked[:, 0] = ~inside[:, 0]
     return blocked

@@ -97,6 +97,10 @@ class SlamLink:
         self.state = VisionState.UNALIGNED
         self.map_id: int | None = None
         self.tracking = TrackingQuality.LOST
+        # (issue 11) the alignment of every SLAM map seen so far: relocalising back into a kept
+        # map (the atlas) switches map_id back, and that map's frame and scale are unchanged
+        self._aligned: dict[int, tuple[Similarity, ScaleEstimate | None, ScaleEstimator,
+                                       np.ndarray | None]] = {}
         self._reset_map(None)
 
     def _reset_map(self, map_id: int | None) -> None:
@@ -111,6 +115,23 @@ class SlamLink:
         self._recent: list[tuple[np.ndarray, np.ndarray, int]] = []
         self.streak = 0
 
+    def _switch_map(self, map_id: int) -> EventList:
+        """A new SLAM map id: keep the old map's alignment, start over -- or, for a map aligned
+        before (relocalised back into it), take its alignment back at once."""
+        events: EventList = []
+        if self.map_id is not None and self.sim is not None:
+            self._aligned[self.map_id] = (self.sim, self.estimate, self.scale_estimator,
+                                          self.init_point)
+        known = self._aligned.get(map_id)
+        if self.map_id is not None:
+            events += self._step(VisionInput.MAP_RESET, {"map_id": map_id,
+                                                         "known_map": known is not None})
+        self._reset_map(map_id)
+        if known is not None:
+            self.sim, self.estimate, self.scale_estimator, self.init_point = known
+            events += self._step(VisionInput.ALIGNED, {**self._scale_detail(), "restored": True})
+        return events
+
     def _step(self, inp: VisionInput, detail: dict[str, Any] | None = None) -> EventList:
         self.state, names = TRANSITIONS[(self.state, inp)]
         return [(name, dict(detail or {})) for name in names]
@@ -122,9 +143,7 @@ class SlamLink:
         """Handle one frame at capture time ``t_ns`` (``core`` is predicted to it)."""
         events: EventList = []
         if obs.map_id != self.map_id:
-            if self.map_id is not None:
-                events += self._step(VisionInput.MAP_RESET, {"map_id": obs.map_id})
-            self._reset_map(obs.map_id)
+            events += self._switch_map(obs.map_id)
         core.predict_to(t_ns, commands)
         self.tracking = obs.quality
         T = np.asarray(obs.T_slam_cam, dtype=float)
