@@ -191,3 +191,16 @@ def test_hovering_on_poor_tracking_turns_on_the_spot_instead_of_waiting() -> Non
     wps = comm.task.waypoints
     assert {(w.x, w.y) for w in wps} == {(0.5, -0.3)}  # no translation
     assert wps[-1].yaw == pytest.approx(np.radians(45.0))
+
+
+def test_an_alignment_that_teleports_the_held_drone_is_refused() -> None:
+    rec = ScaleRecovery(ScaleRecoveryConfig(max_alignment_jump_m=1.0))
+    rec.start(0, fstate(0, z=1.1))
+    far = fstate(0, z=1.1)
+    far.x[0] += 3.0  # the fused pose after a bad alignment: 3 m from where it held
+    assert rec.implausible(fstate(0, z=1.1)) is None
+    assert rec.implausible(far) == pytest.approx(3.0)
+    rec.phase = ScalePhase.DONE
+    rec.retry(5_000_000_000)
+    assert rec.phase is ScalePhase.SETTLE and rec.anchor is not None
+    assert rec.elapsed_s(5_000_000_000) == pytest.approx(5.0)  # the clock was kept

@@ -179,6 +179,10 @@ class FusionConfig:
     altitude_source: AltitudeSource = AltitudeSource.ALTIMETER
     altimeter_jump_m: float = ranged(0.15, 0.01, 2.0, "larger one-step changes are rejected")
     slam_good_frames: int = ranged(3, 1, 100, "consecutive GOOD frames before fusing")
+    # (ours, issue 11) SLAM poses are fused only once the map's scale relative 1-sigma is at
+    # most this: a first alignment on one pair (1-sigma 0.3, once 3.0) pulled the filter
+    # metres off, and the PID holding position on it flew the drone with it
+    fuse_max_scale_std: float = ranged(0.1, 1e-6, 1e6, "scale rel. std above it: not fused")
     slam_max_rp_disagreement_rad: float = ranged(20.0 * _DEG, 0.01, math.pi)
     yaw_rebase_rad: float = ranged(10.0 * _DEG, 0.001, math.pi, "navdata yaw jump -> re-init")
     t_body_cam_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), -1.0, 1.0)

@@ -165,8 +165,10 @@ class SlamLink:
             events += self._step(VisionInput.ALIGNED, self._scale_detail())
         else:
             events += self._step(VisionInput.GOOD_FRAME)
-        core.apply_pose(t_ns, pose, commands)
-        core.slam_active = True
+        if self.estimate is not None and self.estimate.relative_std <= (
+                self.cfg.fuse_max_scale_std):
+            core.apply_pose(t_ns, pose, commands)
+            core.slam_active = True
         return events + self._scale_interval(t_ns, T, core)
 
     def lose_frame(self) -> EventList:

@@ -472,6 +472,13 @@ class CommunicationNode:
             self.bus.publish("/events", event(self.bus, "scale_recovery_step", {
                 "phase": rec.phase.value, "moves": rec.moves,
                 "elapsed_s": round(rec.elapsed_s(now_ns), 2)}))
+        jump = rec.implausible(st) if rec.phase is ScalePhase.DONE else None
+        if jump is not None:  # the new alignment teleports the drone: refuse it, new map
+            self.bus.publish("/events", event(self.bus, "alignment_rejected",
+                                              {"jump_m": round(jump, 2)}))
+            self.bus.publish("/events", event(self.bus, SLAM_RESET, {"alignment_rejected": True}))
+            rec.retry(now_ns)
+            wp = rec.target()
         if rec.phase is ScalePhase.DONE:
             self._fire(_E.SCALE_RECOVERED, now_ns, moves=rec.moves)
         elif rec.phase is ScalePhase.FAILED:

@@ -36,6 +36,9 @@ class ScaleRecoveryConfig:
     max_climb: float = 0.5  # the altimeter alone: the filter's vertical velocity may be wrong
     max_descent: float = -0.3  # while the scale is bad, and its D term then stalls the move)
     timeout_s: float = 40.0  # not recovered by then: fail (the mission lands)
+    # a new alignment that puts the held drone further than this from where it held (dead
+    # reckoning drifts centimetres in these seconds) is implausible: refused, SLAM restarted
+    max_alignment_jump_m: float = 1.0
 
 
 class ScalePhase(enum.Enum):
@@ -154,6 +157,20 @@ class ScaleRecovery:
         c = self.config
         u = c.climb_gain * (wp.z - (altimeter_m + ground_elevation_m))
         return float(min(c.max_climb, max(c.max_descent, u)))
+
+    def implausible(self, state: FilterState) -> float | None:
+        """The horizontal jump (m) of the recovered pose from the held anchor if it exceeds
+        ``max_alignment_jump_m``, else None."""
+        a = self.anchor
+        if a is None:
+            return None
+        jump = float(np.hypot(state.position[0] - a.x, state.position[1] - a.y))
+        return jump if jump > self.config.max_alignment_jump_m else None
+
+    def retry(self, now_ns: int) -> None:
+        """Start the excitation over on a fresh SLAM map, keeping the anchor and the clock
+        (the timeout bounds the whole recovery)."""
+        self.phase, self._entered, self._trusted_since = ScalePhase.SETTLE, now_ns, None
 
     def elapsed_s(self, now_ns: int) -> float:
         return (now_ns - self._t0) * 1e-9
