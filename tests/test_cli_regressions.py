@@ -27,3 +27,29 @@ def test_record_refuses_a_duration_that_is_not_positive(tmp_path, capsys, second
     assert exc.value.code == 2
     assert "--seconds" in capsys.readouterr().err
     assert not out.exists()  # nothing written half-way
+
+
+def test_bench_slam_never_records_into_a_folder_that_is_not_a_dataset(tmp_path, capsys) -> None:
+    mine = tmp_path / "my_files"
+    mine.mkdir()
+    (mine / "thesis.pdf").write_text("precious")
+    code = main(["bench", "slam", "--room", "airlab", "--trajectory", "survey",
+                 "--dataset", str(mine), "--json", str(tmp_path / "slam.json")])
+    assert code == 2
+    assert "is not a EuRoC dataset" in capsys.readouterr().err
+    assert sorted(p.name for p in mine.iterdir()) == ["thesis.pdf"]  # nothing written there
+
+
+def test_bench_slam_names_the_dataset_folder_after_a_room_given_by_path(tmp_path) -> None:
+    from monoexplore.bench.slam import _dataset
+    from monoexplore.errors import DatasetError
+
+    room = tmp_path / "rooms" / "lab.yaml"
+    room.parent.mkdir()
+    room.write_text("version: 1\nname: lab2\noutline: [[0, 0], [5, 0], [5, 4], [0, 4]]\n"
+                    "start: {position: [2.5, 2.0], yaw: 0.0}\n")
+    folder = tmp_path / "dataset_lab2_survey"
+    folder.mkdir()
+    (folder / "stray.txt").write_text("x")  # not a dataset: refused before any recording
+    with pytest.raises(DatasetError, match="dataset_lab2_survey"):
+        _dataset(str(room), "survey", None, tmp_path / "slam.json")

@@ -200,14 +200,30 @@ def evaluate(run: SlamRun, T_true: np.ndarray) -> dict:
     }
 
 
+def _room_name(room: str) -> str:
+    """The room's own name for a path or gen:N (the dataset records that name); a spec that
+    names no loadable room stays as it is (an existing dataset may still match it)."""
+    from monoexplore.errors import RoomError
+    from monoexplore.world import load_room
+
+    try:
+        return load_room(room).name
+    except RoomError:
+        return room
+
+
 def _dataset(room: str, trajectory: str, dataset_dir: str | None, json_path: Path) -> EurocDataset:
-    folder = Path(dataset_dir) if dataset_dir else json_path.parent / f"dataset_{room}_{trajectory}"
+    name = _room_name(room)
+    folder = Path(dataset_dir) if dataset_dir else json_path.parent / f"dataset_{name}_{trajectory}"
     if not (folder / "mav0").is_dir():
+        if folder.exists() and any(folder.iterdir()):  # never record into the user's files
+            raise DatasetError(f"{folder} exists and is not a EuRoC dataset (no mav0/): give "
+                               "a dataset folder, or a new or empty one to record into")
         from monoexplore.sim.record import record_dataset  # lazy: MuJoCo only when recording
 
         record_dataset(room, trajectory, DEFAULT_SECONDS, folder)
     ds = EurocDataset(folder)
-    for key, want in (("room", room), ("trajectory", trajectory)):
+    for key, want in (("room", name), ("trajectory", trajectory)):
         got = ds.info.get(key)
         if got is not None and got != want:
             raise DatasetError(f"{folder}: dataset is {key} '{got}', not '{want}'")
