@@ -25,7 +25,7 @@ from monoexplore.mission.nodes import (
 from monoexplore.mission.topics import mission_registry
 
 INPUTS = ("/slam/points", "/ekf/pose", "/slam/status", "/drone/altimeter", "/planner/strategy",
-          "/events", "/slam/view_origin", "/slam/view_points")
+          "/events", "/slam/view_origin", "/slam/view_points", "/perception/blank_view")
 
 
 def recorded_decisions(path: str | Path) -> list[dict]:
