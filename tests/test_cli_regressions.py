@@ -53,3 +53,20 @@ def test_bench_slam_names_the_dataset_folder_after_a_room_given_by_path(tmp_path
     (folder / "stray.txt").write_text("x")  # not a dataset: refused before any recording
     with pytest.raises(DatasetError, match="dataset_lab2_survey"):
         _dataset(str(room), "survey", None, tmp_path / "slam.json")
+
+
+def test_a_mission_exits_without_a_shutdown_traceback(tmp_path) -> None:
+    """Every command that rendered (with the render worker) ended with "Exception ignored in
+    MujocoRenderer.__del__ ... no attribute 'suppress'" at interpreter exit."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, "-m", "monoexplore.cli", "explore", "--room",
+                           "airlab", "--max-flight-time", "2", "--out", str(out)],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "report.json").stat().st_size > 0
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
