@@ -123,3 +123,19 @@ def test_the_altimeter_proves_the_floor_below() -> None:
     assert (occ.free == occ.floor_proven).all() and occ.data()[20, 10] == 0
     occ.prove_floor(-5.0, -5.0, 0.12)  # off the grid: nothing
     assert occ.floor_proven.sum() == 5
+
+
+def test_disc_mask_in_windows_equals_the_whole_grid_rule() -> None:
+    from monoexplore.explore.grid import GridGeometry
+    from monoexplore.explore.visited import disc_mask
+
+    geo = GridGeometry(60, 40, 0.1, (0.0, 0.0))
+    xs, ys = geo.centres()
+    rng = np.random.default_rng(0)
+    for _ in range(100):  # centres inside and outside the grid, radii from a cell to 2 m
+        centres = rng.uniform(-1.0, 7.0, (int(rng.integers(1, 4)), 2))
+        radius = float(rng.uniform(0.01, 2.0))
+        ref = np.zeros(geo.shape, dtype=bool)
+        for cx, cy in centres:
+            ref |= (xs - cx) ** 2 + (ys - cy) ** 2 <= radius**2
+        np.testing.assert_array_equal(disc_mask(geo, centres, radius), ref)

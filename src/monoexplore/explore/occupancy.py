@@ -27,6 +27,7 @@ from monoexplore.explore.raycast import (
     table_for,
 )
 from monoexplore.explore.rescale import rescale_layer, rescale_points
+from monoexplore.explore.visited import disc_mask
 from monoexplore.messages import Header, OccupancyGrid
 
 UNKNOWN = -1
@@ -171,15 +172,10 @@ class OccupancyMap:
 
     def prove_floor(self, x: float, y: float, radius_m: float) -> None:
         """Cells whose centres lie within ``radius_m`` of (x, y) are empty to the floor."""
-        g = self.geometry
-        r0, c0 = g.cell_of(x, y)
-        n = math.ceil(radius_m / g.resolution_m)
-        rr, cc = np.mgrid[r0 - n:r0 + n + 1, c0 - n:c0 + n + 1]
-        cx, cy = g.origin_xy[0] + (cc + 0.5) * g.resolution_m, g.origin_xy[1] + (rr + 0.5) * (
-            g.resolution_m)
-        ok = (np.hypot(cx - x, cy - y) <= radius_m) & g.inside(rr, cc)
-        if ok.any():
-            self.free[rr[ok], cc[ok]] = self.floor_proven[rr[ok], cc[ok]] = True
+        disc = disc_mask(self.geometry, np.array([[x, y]]), radius_m)
+        if disc.any():
+            self.free |= disc
+            self.floor_proven |= disc
             self.version += 1
 
     def free_run_m(self, pose: DronePose, max_m: float) -> float:

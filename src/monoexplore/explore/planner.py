@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -60,7 +61,8 @@ class Planner:
         self._seq = 0
         self.last_decision: Decision | None = None
         self.decision_ms: list[float] = []
-        self._views = np.zeros((0, 3))  # x, y, yaw of the camera views integrated (look-around)
+        # x, y, yaw of the camera views integrated, 0.1 m / 10 deg apart (the look-around)
+        self._views: deque[tuple[float, float, float]] = deque(maxlen=20000)
         self._none_streak = 0  # "nothing" decisions in a row (look-around after a few)
 
     # --- inputs -------------------------------------------------------------------------------
@@ -90,10 +92,10 @@ class Planner:
             return changed
 
     def _view(self, p: DronePose, seen: np.ndarray | None) -> bool:
-        last = self._views[-1] if len(self._views) else None
+        last = self._views[-1] if self._views else None
         if last is None or math.hypot(p.x - last[0], p.y - last[1]) > 0.1 or abs(
                 math.remainder(p.yaw - last[2], math.tau)) > math.radians(10):
-            self._views = np.vstack([self._views, (p.x, p.y, p.yaw)])[-20000:]
+            self._views.append((p.x, p.y, p.yaw))
         changed = self.occupancy.integrate_view(p, seen)
         self.occupancy.count_looks(p, self.config.frontier.look_range_m)
         return changed
@@ -176,9 +178,9 @@ class Planner:
         self._none_streak += 1
         if self._none_streak <= self.config.targets.look_after_nones:
             return hover(p)
-        d = decide_look(self._views, p)
+        d = decide_look(np.array(self._views).reshape(-1, 3), p)
         if d.kind is DecisionKind.LOOK:  # asked once: never again from here
-            self._views = np.vstack([self._views, (p.x, p.y, math.radians(d.yaw_deg))])
+            self._views.append((p.x, p.y, math.radians(d.yaw_deg)))
             self._none_streak = 0
         return d
 

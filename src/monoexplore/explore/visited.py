@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from monoexplore.explore.grid import DronePose, GridGeometry
@@ -28,11 +30,20 @@ def square_slices(geo: GridGeometry, x: float, y: float, side_m: float) -> tuple
 
 
 def disc_mask(geo: GridGeometry, centres_xy: np.ndarray, radius_m: float) -> np.ndarray:
-    """Cells whose centre is within ``radius_m`` of any of the (N, 2) centres."""
-    xs, ys = geo.centres()
+    """Cells whose centre is within ``radius_m`` of any of the (N, 2) centres (each disc
+    evaluated in its own bounding window of cells, not over the whole grid)."""
     out = np.zeros(geo.shape, dtype=bool)
+    r, n = geo.resolution_m, math.ceil(radius_m / geo.resolution_m) + 1
     for cx, cy in np.asarray(centres_xy, dtype=float).reshape(-1, 2):
-        out |= (xs - cx) ** 2 + (ys - cy) ** 2 <= radius_m**2
+        r0, c0 = geo.cell_of(cx, cy)
+        rows = np.arange(max(r0 - n, 0), min(r0 + n + 1, geo.height))
+        cols = np.arange(max(c0 - n, 0), min(c0 + n + 1, geo.width))
+        if len(rows) == 0 or len(cols) == 0:
+            continue
+        ys = geo.origin_xy[1] + (rows + 0.5) * r
+        xs = geo.origin_xy[0] + (cols + 0.5) * r
+        win = (xs[None, :] - cx) ** 2 + (ys[:, None] - cy) ** 2 <= radius_m**2
+        out[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1] |= win
     return out
 
 

@@ -377,8 +377,7 @@ class CommunicationNode:
                   and path.header.stamp_ns == self._answer.header.stamp_ns else None)
             wps = task_waypoints(st, self._answer, m.step_m, math.radians(m.yaw_step_deg), xy,
                                  self.cruise_z)
-            self.task = WaypointSequence(wps, self.cfg.control.target, m.pass_dist_m,
-                                         math.radians(m.pass_yaw_deg))
+            self.task = self._sequence(wps)
             self._answer, self._nothing = None, 0
             goal = self.task.goal
             self.bus.publish("/planner/target", PoseStamped(
@@ -403,13 +402,16 @@ class CommunicationNode:
             return False
         st = self.fusion.current(now_ns)
         yaw1 = st.yaw + math.radians(m.poor_turn_deg)
-        wps = [Waypoint(*st.position, y) for y in yaw_steps(st.yaw, yaw1, Rotation.ANTICLOCKWISE,
-                                                            math.radians(m.yaw_step_deg))]
-        self.task = WaypointSequence(wps, self.cfg.control.target, m.pass_dist_m,
-                                     math.radians(m.pass_yaw_deg))
+        self.task = self._sequence([Waypoint(*st.position, y) for y in yaw_steps(
+            st.yaw, yaw1, Rotation.ANTICLOCKWISE, math.radians(m.yaw_step_deg))])
         self._poor_since, self.poor_turns = now_ns, self.poor_turns + 1
         self._fire(_E.TASK_RECEIVED, now_ns, poor_tracking_turn=True)
         return True
+
+    def _sequence(self, wps: list[Waypoint]) -> WaypointSequence:
+        m = self.cfg.mission
+        return WaypointSequence(wps, self.cfg.control.target, m.pass_dist_m,
+                                math.radians(m.pass_yaw_deg))
 
     def _fire_untrusted(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)
@@ -484,7 +486,7 @@ class CommunicationNode:
         elif rec.phase is ScalePhase.FAILED:
             self._fire(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
         elif wp is not None:
-            self.control.hold(wp, now_ns, rec.climb(alt, st.ground_elevation_m))
+            self.control.hold(wp, now_ns, rec.climb(height))
 
     def _landing(self, now_ns: int) -> None:
         timeout = (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.landing_timeout_s

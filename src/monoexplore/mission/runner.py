@@ -286,7 +286,7 @@ def _record(mission: Mission, room_name: str, seed: int, strategy: str, wall_s: 
     st = mission.fusion.current(mission.now_ns)
     return RunRecord(
         room_name=room_name, seed=seed, strategy=strategy,
-        outcome=_OUTCOMES.get(reason, Outcome.ABORTED),  # a newer reason: see stop_reason
+        outcome=_OUTCOMES[reason],
         flight_time_s=comm.flight_time_s(mission.now_ns), wall_time_s=wall_s,
         grids=mission.grids, final_grid=planner.occupancy_msg(Header(0, mission.now_ns, "map")),
         visited_mask=planner.visited.visited.copy(), targets_xy=np.array(mission.targets),

@@ -148,14 +148,14 @@ class ScaleRecovery:
                 self._go(inp, now_ns)
         return self.target()
 
-    def climb(self, altimeter_m: float | None, ground_elevation_m: float = 0.0) -> float | None:
-        """The climb command towards this phase's height, from the altimeter reading (height
-        over the floor = range + the ground elevation under the drone); None without one."""
+    def climb(self, height_m: float | None) -> float | None:
+        """The climb command towards this phase's height from the measured height over the
+        floor (altimeter range + the ground elevation under the drone); None without one."""
         wp = self.target()
-        if wp is None or altimeter_m is None or not np.isfinite(altimeter_m):
+        if wp is None or height_m is None or not np.isfinite(height_m):
             return None
         c = self.config
-        u = c.climb_gain * (wp.z - (altimeter_m + ground_elevation_m))
+        u = c.climb_gain * (wp.z - height_m)
         return float(min(c.max_climb, max(c.max_descent, u)))
 
     def implausible(self, state: FilterState) -> float | None:
