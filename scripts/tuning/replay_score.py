@@ -19,6 +19,7 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from monoexplore.bus import Bus
@@ -28,9 +29,12 @@ from monoexplore.config import from_mapping
 from monoexplore.eval import GridEvaluator
 from monoexplore.explore import Planner
 from monoexplore.explore.config import ExploreConfig
+from monoexplore.explore.floor_view import FloorViewConfig
+from monoexplore.geometry.camera import ardrone_front_camera
 from monoexplore.messages import Header
-from monoexplore.mission.nodes import ExplorationNode
+from monoexplore.mission.nodes import ExplorationNode, FloorViewNode
 from monoexplore.mission.topics import mission_registry
+from monoexplore.viz.map_figure import save_map_figure
 from monoexplore.world import load_room
 
 TOPICS = ("/slam/points", "/ekf/pose", "/slam/status", "/events", "/slam/view_origin",
@@ -50,13 +54,18 @@ def overrides(pairs: list[str]) -> dict:
     return out
 
 
-def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200) -> Planner:
+def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200,
+               floor: FloorViewConfig | None = None) -> Planner:
     clock = SimClock()
     bus = Bus(clock, mission_registry())
     planner = Planner(cfg)
+    topics = (*TOPICS, "/perception/floor_points")  # as recorded
+    if floor is not None and floor.enabled:  # before the exploration node: it answers views
+        FloorViewNode(bus, ardrone_front_camera(), floor)
+        topics = (*TOPICS, "/drone/image")  # recomputed from the recorded frames
     node = ExplorationNode(bus, planner, view_period_ms * 1_000_000)
     node.active = True  # the recorded mission asked for its first task after autoInit
-    for m in read_recording(mcap, TOPICS):
+    for m in read_recording(mcap, topics):
         clock.set_ns(max(clock.now_ns(), m.log_time_ns))
         bus.publish(m.topic, m.msg)
     return planner
@@ -75,12 +84,27 @@ def main() -> None:
     ap.add_argument("--room", required=True)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--png", type=Path, help="save the replayed map over the floor plan "
+                    "(one run: this file; several: RUN.png beside it)")
+    ap.add_argument("--floor", action="append", default=[], metavar="KEY=VALUE",
+                    help="floor-view overrides (floor-plane test on the recorded images); "
+                         "'enabled=true' turns it on")
     args = ap.parse_args()
     cfg = from_mapping(ExploreConfig, overrides(args.set))
+    floor = from_mapping(FloorViewConfig, overrides(args.floor)) if args.floor else None
     room = load_room(args.room)
     rows = []
     for run in args.runs:
-        row = {"run": str(run), **score(room, replay_run(run / "run.mcap", cfg))}
+        planner = replay_run(run / "run.mcap", cfg, floor=floor)
+        row = {"run": str(run), **score(room, planner)}
+        if args.png:
+            out = args.png if len(args.runs) == 1 else args.png.with_name(
+                f"{args.png.stem}-{run.name}.png")
+            save_map_figure(room, planner.occupancy_msg(Header(0, 0, "map")), np.zeros((0, 2)),
+                            tuple(room.start.position[:2]), room.start.yaw, out, str(run),
+                            metrics=GridEvaluator(room, tuple(room.start.position),
+                                                  room.start.yaw)(
+                                planner.occupancy_msg(Header(0, 0, "map"))))
         rows.append(row)
         print(json.dumps(row))
     if args.json:

@@ -67,7 +67,7 @@ class Planner:
 
     # --- inputs -------------------------------------------------------------------------------
     def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
-               seen: CloudLike | None = None) -> bool:
+               seen: CloudLike | None = None, looks: bool = True) -> bool:
         """New map points (the whole current SLAM map, map frame) and/or a new pose.
 
         The cloud is filtered (§5.2.2) and replaces the obstacle layer. A pose with ``seen``
@@ -84,20 +84,21 @@ class Planner:
                 p = as_pose(pose)
                 if seen is not None:
                     pts = np.asarray(seen.points if isinstance(seen, PointCloud) else seen)
-                    changed |= self._view(p, pts)
+                    changed |= self._view(p, pts, looks)
                 else:
                     self.visited.mark(p)
                     if self.config.raycast.rays_to is RayEnds.MAP:
                         changed |= self._view(p, None)
             return changed
 
-    def _view(self, p: DronePose, seen: np.ndarray | None) -> bool:
+    def _view(self, p: DronePose, seen: np.ndarray | None, looks: bool = True) -> bool:
         last = self._views[-1] if self._views else None
         if last is None or math.hypot(p.x - last[0], p.y - last[1]) > 0.1 or abs(
                 math.remainder(p.yaw - last[2], math.tau)) > math.radians(10):
             self._views.append((p.x, p.y, p.yaw))
         changed = self.occupancy.integrate_view(p, seen)
-        self.occupancy.count_looks(p, self.config.frontier.look_range_m)
+        if looks:
+            self.occupancy.count_looks(p, self.config.frontier.look_range_m)
         return changed
 
     def _set_cloud(self, cloud: CloudLike) -> bool:

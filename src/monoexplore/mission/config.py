@@ -16,6 +16,7 @@ from monoexplore.control.config import ControlConfig, TargetConfig
 from monoexplore.errors import ConfigError
 from monoexplore.explore.blank_view import BlankViewConfig
 from monoexplore.explore.config import ExploreConfig
+from monoexplore.explore.floor_view import FloorViewConfig
 from monoexplore.fusion.config import DelayConfig, FusionConfig, MotionModelParams
 from monoexplore.mission.scale_recovery import ScaleRecoveryConfig
 from monoexplore.slam.config import SlamConfig
@@ -128,5 +129,6 @@ class MissionConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     scale_recovery: ScaleRecoveryConfig = field(default_factory=ScaleRecoveryConfig)
     blank_view: BlankViewConfig = field(default_factory=BlankViewConfig)
+    floor_view: FloorViewConfig = field(default_factory=FloorViewConfig)
     recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(
         encode=EncodeOptions(jpeg_quality=75)))  # (ours) 75: a third of q90's bytes

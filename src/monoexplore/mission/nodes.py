@@ -16,6 +16,7 @@ simulation clock); the SLAM mapper is the one real thread (PTAM's), unless ``inl
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 
@@ -26,8 +27,10 @@ from monoexplore.explore import DronePose, Planner
 from monoexplore.explore.blank_view import BlankViewConfig, blank_fraction
 from monoexplore.explore.config import RayEnds
 from monoexplore.explore.decision import DecisionKind
+from monoexplore.explore.floor_view import FloorView, FloorViewConfig
 from monoexplore.fusion import SlamObservation, StateEstimator
 from monoexplore.fusion.types import FilterState, FusionEvent
+from monoexplore.geometry.camera import CameraModel
 from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix
 from monoexplore.messages import (
     Altimeter,
@@ -131,6 +134,34 @@ class BlankViewNode:
         f = blank_fraction(img.data, self.cfg)
         self.bus.publish("/perception/blank_view", Event(Header(0, t, "camera"), "blank_view",
                                                          {"blank_fraction": round(f, 3)}))
+
+
+class FloorViewNode:
+    """The floor-plane test (explore/floor_view.py) on the bus: each trusted view's camera
+    pose and the frame it was measured in; floor points out on /perception/floor_points."""
+
+    def __init__(self, bus: Bus, camera: CameraModel, cfg: FloorViewConfig) -> None:
+        self.bus, self.cfg = bus, cfg
+        self.floor = FloorView(camera, cfg)
+        self._images: deque[Image] = deque(maxlen=8)
+        self.origin: Latest = bus.subscribe_latest("/slam/view_origin")
+        self._last_ns = -(10**18)
+        if cfg.enabled:
+            bus.subscribe("/drone/image", self._images.append)
+            bus.subscribe("/slam/view_points", self._on_view)
+
+    def _on_view(self, c: PointCloud) -> None:
+        o: PoseStamped | None = self.origin.msg
+        t = c.header.stamp_ns
+        if o is None or o.header.stamp_ns != t or t - self._last_ns < self.cfg.period_ms * 1e6:
+            return
+        img = next((i for i in reversed(self._images) if i.header.stamp_ns == t), None)
+        if img is None:
+            return
+        self._last_ns = t
+        pts = self.floor.add(self.floor.prepare(img.data, t, T_from_pose(o)))
+        self.bus.publish("/perception/floor_points",
+                         PointCloud(Header(c.header.seq, t, "map"), pts))
 
 
 class SlamNode:
@@ -381,6 +412,7 @@ class ExplorationNode:
         bus.subscribe("/perception/blank_view", self._on_blank)
         bus.subscribe("/slam/points", self._on_cloud)
         bus.subscribe("/slam/view_points", self._on_seen)
+        bus.subscribe("/perception/floor_points", self._on_floor)
         bus.subscribe("/ekf/pose", self._on_pose)
         bus.subscribe("/planner/strategy", self._on_strategy)
         bus.subscribe("/events", self._on_event)
@@ -416,6 +448,15 @@ class ExplorationNode:
         self.planner.update(pose=view, seen=c)
         self.planner.update(pose=view)  # visited: where the camera was
         self._floor_below(view)
+
+    def _on_floor(self, c: PointCloud) -> None:
+        """Floor points of the floor-plane test: lines of sight down to the floor, integrated
+        like measured points (the view's looks and visited square are already counted)."""
+        o: PoseStamped | None = self.origin.msg
+        if (o is None or o.header.stamp_ns != c.header.stamp_ns or len(c.points) == 0
+                or self.planner.config.raycast.rays_to is not RayEnds.SEEN):
+            return
+        self.planner.update(pose=camera_view_pose(o), seen=c, looks=False)
 
     def _floor_below(self, view: DronePose) -> None:
         """(ours, issue 11) The ultrasound sees the floor straight below (its range equals the

@@ -25,7 +25,8 @@ from monoexplore.mission.nodes import (
 from monoexplore.mission.topics import mission_registry
 
 INPUTS = ("/slam/points", "/ekf/pose", "/slam/status", "/drone/altimeter", "/planner/strategy",
-          "/events", "/slam/view_origin", "/slam/view_points", "/perception/blank_view")
+          "/events", "/slam/view_origin", "/slam/view_points", "/perception/blank_view",
+          "/perception/floor_points")
 
 
 def recorded_decisions(path: str | Path) -> list[dict]:

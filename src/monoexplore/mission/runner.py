@@ -43,6 +43,7 @@ from monoexplore.mission.nodes import (
     ControlNode,
     DroneNode,
     ExplorationNode,
+    FloorViewNode,
     FusionNode,
     SlamNode,
 )
@@ -69,6 +70,7 @@ class Mission:
         self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS,
                                  config.scale_recovery.max_relative_std)
         self.planner = Planner(config.explore)
+        self.floor_view = FloorViewNode(self.bus, drone.camera, config.floor_view)
         self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS,
                                            config.blank_view)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),

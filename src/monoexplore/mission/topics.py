@@ -44,6 +44,12 @@ BLANK_VIEW = TopicSpec(
     description="share of textureless blocks in the bottom-centre of the image (issue 11): "
                 "a plain surface close ahead")
 
+FLOOR_POINTS = TopicSpec(
+    "/perception/floor_points", PointCloud, 5.0, True, None, publisher="perception",
+    subscribers=("explore",),
+    description="floor points (map frame) proven by the floor-plane test of the frame whose "
+                "camera /slam/view_origin carries (same stamp; issue 11)")
+
 GROUND_COMMAND = TopicSpec(
     "/ground/command", Event, None, True, None, publisher="station, cli, communication",
     subscribers=("communication", "station"),
@@ -54,4 +60,4 @@ GROUND_COMMAND = TopicSpec(
 def mission_registry() -> TopicRegistry:
     return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH,
                                        GROUND_COMMAND, SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS,
-                                       BLANK_VIEW)
+                                       BLANK_VIEW, FLOOR_POINTS)
