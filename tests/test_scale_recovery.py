@@ -3,13 +3,15 @@ mission holds, excites the scale with vertical moves, and resumes or lands in bo
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController
-from monoexplore.fusion.types import EstimatorMode, FilterState, TrackingQuality
+from monoexplore.fusion.types import EstimatorMode, FilterState, S, TrackingQuality
 from monoexplore.messages import Event, FlightState, Header, Image, Navdata
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.nodes import ControlNode
@@ -204,3 +206,98 @@ def test_an_alignment_that_teleports_the_held_drone_is_refused() -> None:
     rec.retry(5_000_000_000)
     assert rec.phase is ScalePhase.SETTLE and rec.anchor is not None
     assert rec.elapsed_s(5_000_000_000) == pytest.approx(5.0)  # the clock was kept
+
+
+class _TurningFusion(_Fusion):
+    """A filter whose yaw is whatever the held waypoint asks (a drone that turns at once)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.yaw = 0.0
+        self.tracking = TrackingQuality.GOOD
+
+    def predicted(self, now_ns: int) -> FilterState:
+        st = dataclasses.replace(super().predicted(now_ns), tracking=self.tracking)
+        st.x[S.YAW] = self.yaw
+        return st
+
+    current = predicted
+
+
+def _turn_comm(blind_wait_s: float = 20.0):
+    from monoexplore.mission.communication import CommunicationNode
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    fusion = _TurningFusion()
+    cfg = MissionConfig()
+    cfg = dataclasses.replace(cfg, mission=dataclasses.replace(cfg.mission,
+                                                               blind_wait_s=blind_wait_s))
+    comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()), cfg)
+    states: list[str] = []
+    events: list[Event] = []
+    bus.subscribe("/mission/state", lambda e: states.append(e.detail["to"]))
+    bus.subscribe("/events", events.append)
+    comm.sm.state, comm.started, comm._airborne_once = MissionState.HOVERING, True, True
+    comm.took_off = comm._auto_sent = True
+    comm.takeoff_ns = 0
+    return clock, bus, comm, fusion, states, events
+
+
+def _fly_turn(clock, bus, comm, fusion, seconds: float, t0: int, quality: str) -> int:
+    """50 Hz ticks; the drone's yaw follows the held waypoint (and the SLAM says ``quality``)."""
+    t = t0
+    for _ in range(int(seconds * 50)):
+        t += 20 * MS
+        clock.set_ns(t)
+        target = comm.control.pid.target
+        if target is not None:
+            fusion.yaw = target.yaw
+        fusion.tracking = TrackingQuality(quality)  # the filter dead-reckons while lost
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
+                                              90.0, FlightState.HOVERING))
+        bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
+        _good_frames(bus, t, quality)
+        comm.tick(t)
+    return t
+
+
+def _start_turn(clock, bus, comm, fusion) -> int:
+    t = _fly_turn(clock, bus, comm, fusion, 4.5, 0, "poor")  # poor 4 s: a 45 deg poor turn
+    assert comm.sm.state is MissionState.MOVING and comm.task.is_turn
+    return t
+
+
+def test_a_turn_on_the_spot_that_loses_tracking_goes_on_blind_then_recovers() -> None:
+    """Issue 11: plain walls all round lose tracking in every turn. The turn goes on (no
+    translation), the drone then holds and excites vertically until the SLAM tracks again,
+    and the mission carries on -- not the thesis's recovery back to the old view."""
+    clock, bus, comm, fusion, states, events = _turn_comm()
+    t = _start_turn(clock, bus, comm, fusion)
+    t = _fly_turn(clock, bus, comm, fusion, 3.0, t, "lost")
+    assert "ptam_tracking_lost" not in states
+    assert comm.blind_turns == 1
+    assert fusion.yaw == pytest.approx(np.radians(45.0))  # the turn was finished
+    assert comm.sm.state is MissionState.SCALE_RECOVERY  # holding, excited vertically
+    _fly_turn(clock, bus, comm, fusion, 4.0, t, "good")
+    assert comm.sm.state is MissionState.HOVERING
+    ends = [e.detail for e in events if e.name == "blind_turn_end"]
+    assert ends and ends[0]["regained"] is True and comm.blind_turns_regained == 1
+    assert not any(e.name == "look_failed" for e in events)
+
+
+def test_a_blind_turn_still_lost_after_the_wait_falls_back_to_the_recovery() -> None:
+    clock, bus, comm, fusion, states, events = _turn_comm(blind_wait_s=5.0)
+    t = _start_turn(clock, bus, comm, fusion)
+    _fly_turn(clock, bus, comm, fusion, 6.0, t, "lost")
+    assert states[-2:] == ["ptam_tracking_lost", "ptam_tracking_recovering"]
+    failed = [e.detail for e in events if e.name == "look_failed"]
+    assert len(failed) == 1 and failed[0]["yaw"] == pytest.approx(np.radians(45.0))
+    assert [e.detail["regained"] for e in events if e.name == "blind_turn_end"] == [False]
+
+
+def test_blind_turns_off_restores_the_thesis_recovery() -> None:
+    clock, bus, comm, fusion, states, _events = _turn_comm(blind_wait_s=0.0)
+    t = _start_turn(clock, bus, comm, fusion)
+    _fly_turn(clock, bus, comm, fusion, 0.5, t, "lost")
+    assert "ptam_tracking_lost" in states and comm.blind_turns == 0

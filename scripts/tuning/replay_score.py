@@ -38,6 +38,7 @@ from monoexplore.viz.map_figure import save_map_figure
 from monoexplore.world import load_room
 
 TOPICS = ("/slam/points", "/ekf/pose", "/slam/status", "/events", "/slam/view_origin",
+          "/drone/altimeter",
           "/slam/view_points")
 
 
@@ -55,17 +56,23 @@ def overrides(pairs: list[str]) -> dict:
 
 
 def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200,
-               floor: FloorViewConfig | None = None) -> Planner:
+               floor: FloorViewConfig | None = None, until_s: float | None = None) -> Planner:
     clock = SimClock()
     bus = Bus(clock, mission_registry())
     planner = Planner(cfg)
-    topics = (*TOPICS, "/perception/floor_points")  # as recorded
-    if floor is not None and floor.enabled:  # before the exploration node: it answers views
+    topics = (*TOPICS, "/perception/floor_points")  # as recorded (no --floor)
+    if floor is not None and not floor.enabled:
+        topics = TOPICS  # --floor enabled=false: without floor points
+    elif floor is not None:  # before the exploration node: it answers views
         FloorViewNode(bus, ardrone_front_camera(), floor)
         topics = (*TOPICS, "/drone/image")  # recomputed from the recorded frames
     node = ExplorationNode(bus, planner, view_period_ms * 1_000_000)
     node.active = True  # the recorded mission asked for its first task after autoInit
+    t0 = None
     for m in read_recording(mcap, topics):
+        t0 = m.log_time_ns if t0 is None else t0
+        if until_s is not None and (m.log_time_ns - t0) * 1e-9 > until_s:
+            break
         clock.set_ns(max(clock.now_ns(), m.log_time_ns))
         bus.publish(m.topic, m.msg)
     return planner
@@ -84,6 +91,7 @@ def main() -> None:
     ap.add_argument("--room", required=True)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--until", type=float, help="stop the replay this many seconds in")
     ap.add_argument("--png", type=Path, help="save the replayed map over the floor plan "
                     "(one run: this file; several: RUN.png beside it)")
     ap.add_argument("--floor", action="append", default=[], metavar="KEY=VALUE",
@@ -95,7 +103,7 @@ def main() -> None:
     room = load_room(args.room)
     rows = []
     for run in args.runs:
-        planner = replay_run(run / "run.mcap", cfg, floor=floor)
+        planner = replay_run(run / "run.mcap", cfg, floor=floor, until_s=args.until)
         row = {"run": str(run), **score(room, planner)}
         if args.png:
             out = args.png if len(args.runs) == 1 else args.png.with_name(

@@ -192,7 +192,7 @@ class TargetConfig:
     # (ours, issue 11) unknown space may hide a featureless wall or plain furniture: a target
     # keeps this far from it, and a path this far (or as far as the drone already is)
     unknown_clearance_m: float = 0.5
-    path_unknown_clearance_m: float = 0.35
+    path_unknown_clearance_m: float = 0.45  # hull 0.26 m + control and estimate error
     frontier_fallback: bool = True  # (ours) no FFC target: fly to the nearest frontier,
     look_after_nones: int = 2  # then, after this many "nothing" answers, look around
 

@@ -121,6 +121,14 @@ class Planner:
             if self._static is not None:
                 self._static.rescale(fixed, factor)
 
+    def mark_looked(self, x: float, y: float, yaw: float) -> None:
+        """(ours, issue 11) A heading turned to from (x, y) that showed nothing trackable
+        counts as looked along: the look-around does not turn there again."""
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise SensorError(f"looked-at pose must be finite, got ({x}, {y}, {yaw})")
+        with self._lock:
+            self._views.append((x, y, yaw))
+
     def tracking_lost(self, x: float, y: float) -> None:
         """§5.3.2: save a tracking-loss position as not explorable."""
         if not (math.isfinite(x) and math.isfinite(y)):

@@ -97,6 +97,9 @@ def cell_masks(maps: PlanningMaps, cfg: TargetConfig) -> tuple[np.ndarray, np.nd
     return blocked, fits
 
 
+PATH_UNKNOWN_SKIP_M = 0.2  # the first metres of a path exempt from the unknown clearance
+
+
 def path_blocked(
     maps: PlanningMaps, blocked_cell: np.ndarray, rows: np.ndarray, cols: np.ndarray,
     inside: np.ndarray, clearance_m: float, unknown_clearance_m: float = 0.0,
@@ -107,10 +110,11 @@ def path_blocked(
     cell itself never blocks."""
     r0, c0 = rows[0, 0], cols[0, 0]
     near = maps.dist_obj_m[rows, cols] < min(clearance_m, maps.dist_obj_m[r0, c0])
-    if unknown_clearance_m > 0:  # beyond the drone's own half metre (a fresh view's free
-        # wedge is narrowest at the camera: its sides there are unknown by geometry alone)
+    if unknown_clearance_m > 0:  # beyond the drone's own 0.2 m (a fresh view's free wedge
+        # is narrowest at the camera: its sides there are unknown by geometry alone). 0.5 m
+        # let a path graze a wall corner 0.25 m out (gen-3, training: 3 contacts)
         unk = maps.dist_unk_m[rows, cols] < min(unknown_clearance_m, maps.dist_unk_m[r0, c0])
-        unk[:, : round(0.5 / maps.geometry.resolution_m) + 1] = False
+        unk[:, : round(PATH_UNKNOWN_SKIP_M / maps.geometry.resolution_m) + 1] = False
         near |= unk
     blocked = ~inside | blocked_cell[rows, cols] | near
     blocked[:, 0] = ~inside[:, 0]

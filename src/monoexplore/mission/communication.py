@@ -38,7 +38,10 @@ from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase
 from monoexplore.mission.nodes import (
     BLANK_VIEW_CONFLICT,
+    BLIND_TURN,
+    BLIND_TURN_END,
     DRONE_COMMAND,
+    LOOK_FAILED,
     NOTHING_TO_EXPLORE,
     SLAM_RESET,
     TASK_FAILED,
@@ -106,6 +109,9 @@ class CommunicationNode:
         self.blank_view_stops = 0
         self._poor_since: int | None = None  # tracking not good (but not lost) since
         self.poor_turns = 0
+        self._blind_since: int | None = None  # a turn went on blind at (see _blind_turn)
+        self._blind_goal: Waypoint | None = None
+        self.blind_turns = self.blind_turns_regained = 0
         self._map_contradicted = False  # the camera saw a plain surface where the map is free
         self._planner_active = False  # the exploration node answered once (see _may_request)
         bus.subscribe(GROUND_COMMAND, self._on_command)
@@ -418,8 +424,37 @@ class CommunicationNode:
         self._fire(_E.SCALE_UNTRUSTED, now_ns, aligned=st.scale is not None,
                    scale_std=None if st.scale_std is None else round(float(st.scale_std), 4))
 
+    def _blind_turn(self, now_ns: int) -> bool:
+        """(ours, issue 11) Tracking lost during a turn on the spot: go on with the turn on
+        the dead-reckoned pose (gyro yaw, optical-flow position hold; nothing is crossed),
+        within ``mission.blind_wait_s``. True while that holds."""
+        m = self.cfg.mission
+        if m.blind_wait_s <= 0 or self.task is None or not self.task.is_turn:
+            return False
+        if self._blind_since is None:
+            self._blind_since, self.blind_turns = now_ns, self.blind_turns + 1
+            g = self._blind_goal = self.task.goal
+            self.bus.publish("/events", event(self.bus, BLIND_TURN, {
+                "x": g.x, "y": g.y, "yaw": round(g.yaw, 4)}))
+        return (now_ns - self._blind_since) * 1e-9 <= m.blind_wait_s
+
+    def _end_blind(self, now_ns: int, regained: bool) -> None:
+        if self._blind_since is None:
+            return
+        self.bus.publish("/events", event(self.bus, BLIND_TURN_END, {
+            "regained": regained, "elapsed_s": round((now_ns - self._blind_since) * 1e-9, 2)}))
+        if regained:
+            self.blind_turns_regained += 1
+        else:
+            g = self._blind_goal
+            assert g is not None
+            self.bus.publish("/events", event(self.bus, LOOK_FAILED, {
+                "x": g.x, "y": g.y, "yaw": g.yaw}))
+        self._blind_since = None
+
     def _moving(self, now_ns: int) -> None:
-        if self._tracking_lost():
+        if self._tracking_lost() and not self._blind_turn(now_ns):
+            self._end_blind(now_ns, regained=False)
             self._fire(_E.TRACKING_LOST, now_ns)
             return
         if not self.scale_ok(now_ns):  # never fly a target on a map without a metric scale
@@ -429,7 +464,15 @@ class CommunicationNode:
         assert self.task is not None
         st = self.fusion.current(now_ns)
         wp = self.task.update(st, now_ns)
-        if wp is None:
+        if self._blind_since is not None and self.task.turned(st):
+            wp = None
+        if wp is None and self._blind_since is not None and (
+                self._good < self.cfg.mission.regained_frames):
+            # the blind turn is done: hold and excite vertically until the SLAM tracks again
+            # (relocalised, or a new map with its scale) -- or, lost too long, recover
+            self._fire(_E.SCALE_UNTRUSTED, now_ns, blind_turn=True)
+        elif wp is None:
+            self._end_blind(now_ns, regained=True)
             self._fire(_E.TARGET_REACHED, now_ns)
         elif self._map_contradicted:  # a plain surface close ahead where the map was free
             self._map_contradicted = False
@@ -461,15 +504,22 @@ class CommunicationNode:
             self.control.hold(wp, now_ns)
 
     def _rescaling(self, now_ns: int) -> None:
-        """SCALE_RECOVERY: hold and excite vertically until the scale is trusted (or land)."""
-        if self._tracking_lost():
+        """SCALE_RECOVERY: hold and excite vertically until the scale is trusted (or land).
+        After a blind turn, tracking may stay lost for ``mission.blind_wait_s`` in all, and
+        only good tracking again counts as recovered."""
+        m = self.cfg.mission
+        blind = self._blind_since is not None
+        if self._tracking_lost() and not (
+                blind and (now_ns - self._blind_since) * 1e-9 <= m.blind_wait_s):
+            self._end_blind(now_ns, regained=False)
             self._fire(_E.TRACKING_LOST, now_ns)
             return
         rec, st, nav = self.scale_recovery, self.fusion.current(now_ns), self.nav.msg
         alt = float(nav.altitude_m) if nav is not None and math.isfinite(nav.altitude_m) else None
         height = None if alt is None else alt + st.ground_elevation_m
         before = rec.phase
-        wp = rec.step(now_ns, st, self.scale_ok(now_ns), height)
+        trusted = self.scale_ok(now_ns) and (not blind or self._good >= m.regained_frames)
+        wp = rec.step(now_ns, st, trusted, height)
         if rec.phase is not before:
             self.bus.publish("/events", event(self.bus, "scale_recovery_step", {
                 "phase": rec.phase.value, "moves": rec.moves,
@@ -482,8 +532,10 @@ class CommunicationNode:
             rec.retry(now_ns)
             wp = rec.target()
         if rec.phase is ScalePhase.DONE:
+            self._end_blind(now_ns, regained=True)
             self._fire(_E.SCALE_RECOVERED, now_ns, moves=rec.moves)
         elif rec.phase is ScalePhase.FAILED:
+            self._end_blind(now_ns, regained=False)
             self._fire(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
         elif wp is not None:
             self.control.hold(wp, now_ns, rec.climb(height))

@@ -76,6 +76,11 @@ class MissionParams:
     recovery_wait_s: float = 3.0  # hover at each recovery point waiting to relocalise
     poor_turn_after_s: float = 4.0  # (ours) hovering with poor tracking this long: turn ...
     poor_turn_deg: float = 45.0  # ... on the spot this much (anticlockwise)
+    # (ours, issue 11) a turn on the spot that loses tracking (plain walls) goes on blind on
+    # the gyro and optical flow -- no translation -- then holds and excites vertically
+    # (SCALE_RECOVERY) so that the SLAM relocalises or starts a map on what it sees now;
+    # still lost after blind_wait_s: the thesis's recovery. 0 turns this off.
+    blind_wait_s: float = 10.0
     nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
     nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land
@@ -95,6 +100,8 @@ class MissionParams:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
         if self.max_flight_time_s is not None:
             _check_positive("max_flight_time_s", self.max_flight_time_s)
+        if not (math.isfinite(self.blind_wait_s) and self.blind_wait_s >= 0):
+            raise ConfigError(f"mission.blind_wait_s must be >= 0, got {self.blind_wait_s}")
         if self.cruise_height_m is not None:
             _check_positive("cruise_height_m", self.cruise_height_m)
         if not 0 < self.coverage_sample_s <= 10.0:

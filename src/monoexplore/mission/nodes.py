@@ -54,6 +54,9 @@ _TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/a
 DRONE_COMMAND, SLAM_RESET, NOTHING_TO_EXPLORE = "drone_command", "slam_reset", "nothing_to_explore"
 TASK_FAILED = "task_failed"  # tracking lost on the way: the target is not explorable either
 BLANK_VIEW_CONFLICT = "blank_view_conflict"  # a plain surface seen where the map was free
+BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking lost
+BLIND_TURN_END = "blind_turn_end"  # ... and ended: tracking regained, or the recovery starts
+LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look there again
 
 
 def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
@@ -409,6 +412,7 @@ class ExplorationNode:
         self.origin: Latest = bus.subscribe_latest("/slam/view_origin")
         self.blank_view = blank_view or BlankViewConfig()
         self.conflicts = 0
+        self._views_on_map = 0  # trusted views integrated since the last SLAM map reset
         bus.subscribe("/perception/blank_view", self._on_blank)
         bus.subscribe("/slam/points", self._on_cloud)
         bus.subscribe("/slam/view_points", self._on_seen)
@@ -445,6 +449,7 @@ class ExplorationNode:
                 or o.header.stamp_ns != c.header.stamp_ns):
             return
         view = camera_view_pose(o)
+        self._views_on_map += 1
         self.planner.update(pose=view, seen=c)
         self.planner.update(pose=view)  # visited: where the camera was
         self._floor_below(view)
@@ -487,10 +492,17 @@ class ExplorationNode:
         if e.name == FusionEvent.MAP_RESET:
             self.archive = np.vstack([self.archive, self._cloud])
             self._cloud = np.zeros((0, 3))
-        elif e.name == FusionEvent.RESCALE:
+            self._views_on_map = 0
+        elif e.name == FusionEvent.RESCALE and self._views_on_map > 0:
+            # §5.2.4 moves the free layer with the map's new scale -- only when this map put
+            # views into it: a map not yet trusted proved nothing, and rescaling the other
+            # maps' free cells by its ratio (1.73 in one jump, gen-3) spreads them past walls
             self.planner.rescale(tuple(e.detail["fixed_point"]), float(e.detail["ratio"]))
         elif e.name == TASK_FAILED:
             self.planner.tracking_lost(float(e.detail["x"]), float(e.detail["y"]))
+        elif e.name == LOOK_FAILED:
+            self.planner.mark_looked(float(e.detail["x"]), float(e.detail["y"]),
+                                     float(e.detail["yaw"]))
 
     def _on_strategy(self, s: Strategy) -> None:
         if s.drone_state is DroneState.DRONE_AVOIDING:

@@ -80,6 +80,18 @@ class WaypointSequence:
     def goal(self) -> Waypoint:
         return self.waypoints[-1]
 
+    def turned(self, state: FilterState) -> bool:
+        """At the last waypoint's yaw (within ``pass_yaw_rad``) by the fused yaw alone: how a
+        blind turn ends (the target-reached rule also wants good tracking)."""
+        return (self.index == len(self.waypoints) - 1
+                and abs(wrap(state.yaw - self.goal.yaw)) < self.pass_yaw_rad)
+
+    @property
+    def is_turn(self) -> bool:
+        """A turn on the spot: every waypoint at the first one's position (within 5 cm)."""
+        p0 = self.waypoints[0].position
+        return all(float(np.linalg.norm(w.position - p0)) < 0.05 for w in self.waypoints)
+
     def update(self, state: FilterState, now_ns: int) -> Waypoint | None:
         last = len(self.waypoints) - 1
         while self.index < last and self._passed(state, self.current):
