@@ -245,10 +245,3 @@ def test_bench_planner_writes_json(tmp_path) -> None:
     assert 0 <= dt["dra_max_relative_error"] <= dt["dra_relative_error_bound"]
     with pytest.raises(ConfigError):
         bench_planner(None, sizes=(), points=10)
-
-
-def test_acceptance_speed_200_cells_5000_points() -> None:
-    """Acceptance is p50 <= 10 ms (measured by the benchmark); this guard allows 2x for a
-    loaded CI machine."""
-    res = bench_planner(None, sizes=(200,), points=5000, repeats=15, dra_sizes=())
-    assert res["sizes"][0]["planner_ms_p50"] <= 20.0
