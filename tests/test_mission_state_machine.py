@@ -202,3 +202,21 @@ def test_task_follows_a_planned_path_through_its_corners():
     path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
     wps = task_waypoints(state(), strategy(1.0, 1.0, 0), 0.5, math.radians(20), path)
     assert [(round(w.x, 6), round(w.y, 6)) for w in wps] == [(0.5, 0), (1, 0), (1, 0.5), (1, 1)]
+
+
+def test_recovery_with_nothing_remembered_holds_where_it_was_lost_and_waits() -> None:
+    """Lost right after autoInit (no good pose yet): hold the loss pose, wait to relocalise
+    (``wait_s``), then fail -- never wander, but do not land at once either."""
+    r = Recovery(rec_cfg())
+    here = np.array([0.4, -0.2, 1.1])
+    r.start(0, here, 0.7)
+    r.step(sec(1.0), here, 0.7, False)  # hovered: "fly" to the only candidate, here
+    wp = r.step(sec(1.1), here, 0.7, False)
+    assert r.phase in (RecoveryPhase.FLY, RecoveryPhase.WAIT)
+    assert wp is None or (wp.x, wp.y, wp.yaw) == (0.4, -0.2, 0.7)
+    r.step(sec(1.2), here, 0.7, True)  # relocalised while holding
+    assert r.phase is RecoveryPhase.DONE
+    r.start(sec(10), here, 0.7)
+    for k in range(1, 100):
+        r.step(sec(10 + 0.1 * k), here, 0.7, False)
+    assert r.phase is RecoveryPhase.FAILED  # waited there, nothing came back

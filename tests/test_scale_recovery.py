@@ -301,3 +301,22 @@ def test_blind_turns_off_restores_the_thesis_recovery() -> None:
     t = _start_turn(clock, bus, comm, fusion)
     _fly_turn(clock, bus, comm, fusion, 0.5, t, "lost")
     assert "ptam_tracking_lost" in states and comm.blind_turns == 0
+
+
+def test_a_blind_turn_onto_a_new_map_that_never_gets_its_scale_goes_back() -> None:
+    """The SLAM starts a map on the new view but its scale does not come: after
+    ``blind_wait_s`` the thesis's recovery takes the drone back, it does not excite for the
+    full scale-recovery timeout and land."""
+    clock, bus, comm, fusion, states, events = _turn_comm(blind_wait_s=8.0)
+    t = _start_turn(clock, bus, comm, fusion)
+    t = _fly_turn(clock, bus, comm, fusion, 1.0, t, "lost")
+    assert comm.sm.state is MissionState.SCALE_RECOVERY
+    fusion.std = None  # a new map: tracked, never aligned
+    t = _fly_turn(clock, bus, comm, fusion, 6.5, t, "good")
+    assert comm.sm.state is MissionState.SCALE_RECOVERY  # 7.5 s of 8 s: still trying
+    _fly_turn(clock, bus, comm, fusion, 1.0, t, "good")
+    i = states.index("ptam_tracking_lost")  # the recovery, at 8 s
+    assert states[i - 1:i + 2] == ["scale_recovery", "ptam_tracking_lost",
+                                   "ptam_tracking_recovering"]
+    assert "landing" not in states
+    assert [e.detail["regained"] for e in events if e.name == "blind_turn_end"] == [False]

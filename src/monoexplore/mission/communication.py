@@ -256,7 +256,8 @@ class CommunicationNode:
             self._fire(_E.RECOVERY_STARTED, now_ns)
         elif state is _S.PTAM_TRACKING_RECOVERING:
             self._odom_at_loss = self.odometry_m
-            self.recovery.start(now_ns, self.fusion.current(now_ns).position)
+            st = self.fusion.current(now_ns)
+            self.recovery.start(now_ns, st.position, st.yaw)
         elif state is _S.SCALE_RECOVERY:
             self.task, self._awaiting, self._answer = None, False, None
             self.scale_recoveries += 1
@@ -505,12 +506,15 @@ class CommunicationNode:
 
     def _rescaling(self, now_ns: int) -> None:
         """SCALE_RECOVERY: hold and excite vertically until the scale is trusted (or land).
-        After a blind turn, tracking may stay lost for ``mission.blind_wait_s`` in all, and
-        only good tracking again counts as recovered."""
+        After a blind turn, tracking may stay lost, but the whole of it must be done within
+        ``mission.blind_wait_s``, and only good tracking again counts as recovered."""
         m = self.cfg.mission
         blind = self._blind_since is not None
-        if self._tracking_lost() and not (
-                blind and (now_ns - self._blind_since) * 1e-9 <= m.blind_wait_s):
+        blind_over = blind and (now_ns - self._blind_since) * 1e-9 > m.blind_wait_s
+        if (self._tracking_lost() and not blind) or blind_over:
+            # after a blind turn, lost or on a new map that is still not trusted: back to
+            # the thesis's recovery (the old view, where the atlas can relocalise) rather
+            # than 40 s of excitation and a landing (gen-2, training)
             self._end_blind(now_ns, regained=False)
             self._fire(_E.TRACKING_LOST, now_ns)
             return

@@ -79,8 +79,9 @@ class MissionParams:
     # (ours, issue 11) a turn on the spot that loses tracking (plain walls) goes on blind on
     # the gyro and optical flow -- no translation -- then holds and excites vertically
     # (SCALE_RECOVERY) so that the SLAM relocalises or starts a map on what it sees now;
-    # still lost after blind_wait_s: the thesis's recovery. 0 turns this off.
-    blind_wait_s: float = 10.0
+    # not tracking a trusted map again blind_wait_s after the turn began: the thesis's
+    # recovery. 0 turns this off.
+    blind_wait_s: float = 20.0
     nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
     nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land

@@ -100,9 +100,14 @@ class Recovery:
         self._good.append((float(x), float(y), float(z), float(yaw)))
         del self._good[:-c.max_points]
 
-    def start(self, now_ns: int, position: np.ndarray) -> None:
+    def start(self, now_ns: int, position: np.ndarray, yaw: float | None = None) -> None:
+        """Begin a recovery lost at ``position``. (ours) With no good pose remembered yet (lost
+        right after autoInit) and ``yaw`` given, the one candidate is where it was lost: hold
+        there and wait to relocalise, rather than land at once (gen-6, training)."""
         pts = self.good_positions
         self._queue = [Waypoint(*pts[i]) for i in nearest_first(pts, np.asarray(position))]
+        if not self._queue and yaw is not None:
+            self._queue = [Waypoint(*np.asarray(position, dtype=float)[:3], float(yaw))]
         self._t0 = now_ns
         self._go(RecoveryInput.START, now_ns)
 
