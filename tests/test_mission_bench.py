@@ -33,7 +33,7 @@ def fake_report(room, strategy, seed, coverage, collisions=0, unscaled=1.5) -> R
 def fake_run_one(args):
     """dynamic / circle succeed (circle seed 2: a collision and no unscaled time measured);
     star raises; spiral leaves an unreadable report."""
-    _room, strategy, seed, out, _ = args
+    _room, strategy, seed, out, _max_t, _config = args
     path = Path(out) / "report.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     if strategy == "star":

@@ -95,3 +95,16 @@ def test_malformed_room_is_refused_before_take_off(tmp_path):
 
 def test_builtin_rooms_include_the_acceptance_rooms():
     assert {"airlab", "office", "bare"} <= set(builtin_rooms())
+
+
+def test_the_run_folder_and_the_recording_carry_the_effective_config(run):
+    import yaml
+
+    from monoexplore.mission.config import MissionConfig, load_mission_config
+    from monoexplore.mission.runner import configure
+
+    out, _ = run
+    used = configure(MissionConfig(), "dynamic", FLIGHT_S)
+    assert load_mission_config(out / "config.yaml") == used  # a re-run flies the same tree
+    meta = scan_recording(out / "run.mcap").metadata["monoexplore"]
+    assert yaml.safe_load(meta["config_yaml"]) == yaml.safe_load((out / "config.yaml").read_text())

@@ -125,10 +125,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_explore(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from monoexplore.mission.config import FaultConfig, MissionConfig
+    from monoexplore.mission.config import FaultConfig, load_mission_config
     from monoexplore.mission.runner import explore
 
-    cfg = MissionConfig()
+    cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
     if args.blackout_at is not None:
         cfg = dataclasses.replace(cfg, faults=FaultConfig(args.blackout_at, args.blackout_s))
     out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
@@ -138,6 +138,13 @@ def cmd_explore(args: argparse.Namespace) -> int:
     d = report.to_dict()
     d.pop("coverage_curve")
     _print_json(d | {"out": out})
+    return 0
+
+
+def cmd_config_show(args: argparse.Namespace) -> int:
+    from monoexplore.mission.config import load_mission_config, mission_config_yaml
+
+    sys.stdout.write(mission_config_yaml(load_mission_config(args.config)))
     return 0
 
 
@@ -189,7 +196,7 @@ def cmd_bench_explore(args: argparse.Namespace) -> int:
     rooms = expand_room_specs(args.rooms.split(","))
     result = bench_explore(rooms, args.strategies.split(","), args.seeds,
                            args.json, args.out, jobs=args.jobs,
-                           max_flight_time_s=args.max_flight_time)
+                           max_flight_time_s=args.max_flight_time, config_path=args.config)
     print(result["table"])
     for f in result["failures"]:
         print(f"failed: {f}", file=sys.stderr)
@@ -197,6 +204,10 @@ def cmd_bench_explore(args: argparse.Namespace) -> int:
 
 
 # --- parser ------------------------------------------------------------------------------------
+
+
+CONFIG_HELP = ("YAML with any part of the configuration tree, over the defaults "
+               "(`monoexplore config show` prints the tree; a run folder's config.yaml works)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -258,7 +269,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fault injection: black camera frames S seconds after take-off")
     s.add_argument("--blackout-s", type=float, default=2.0, help="blackout length (s)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     s.set_defaults(func=cmd_explore)
+
+    s = sub.add_parser("config", help="the configuration tree")
+    csub = s.add_subparsers(dest="config_cmd", required=True)
+    c = csub.add_parser("show", help="print the effective tree (defaults, or FILE over them)")
+    c.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    c.set_defaults(func=cmd_config_show)
 
     s = sub.add_parser("replay", help="replay a run.mcap through the exploration manager")
     s.add_argument("recording", help="run.mcap written by `monoexplore explore`")
@@ -318,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="runs/bench_explore")
     b.add_argument("--jobs", type=int, default=2, help="parallel missions (<= cores)")
     b.add_argument("--max-flight-time", type=float, default=None, metavar="T")
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_explore)
     return p
 

@@ -45,9 +45,11 @@ class RunSpec:
     seed: int
     out: Path
     max_flight_time_s: float | None = None
+    config_path: str | None = None  # --config FILE, loaded by the mission's own process
 
-    def args(self) -> tuple[str, str, int, str, float | None]:
-        return (self.room, self.strategy, self.seed, str(self.out), self.max_flight_time_s)
+    def args(self) -> tuple[str, str, int, str, float | None, str | None]:
+        return (self.room, self.strategy, self.seed, str(self.out), self.max_flight_time_s,
+                self.config_path)
 
 
 @dataclass(frozen=True)
@@ -127,16 +129,18 @@ def run_dir(out_dir: Path, room: str, strategy: str, seed: int, label: str | Non
 
 
 # --- running -----------------------------------------------------------------------------------
-def _run_one(args: tuple[str, str, int, str, float | None]) -> str:
-    room, strategy, seed, out, max_t = args
+def _run_one(args: tuple[str, str, int, str, float | None, str | None]) -> str:
+    room, strategy, seed, out, max_t, config_path = args
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from monoexplore.mission.config import load_mission_config
     from monoexplore.mission.runner import explore
 
-    explore(room, seed, out, strategy=strategy, max_flight_time_s=max_t, progress=False)
+    explore(room, seed, out, strategy=strategy, max_flight_time_s=max_t, progress=False,
+            config=load_mission_config(config_path))
     return str(Path(out) / "report.json")
 
 
-def _run_in_worker(args: tuple[str, str, int, str, float | None]) -> str:
+def _run_in_worker(args: tuple[str, str, int, str, float | None, str | None]) -> str:
     try:
         return _run_one(args)
     except Exception as exc:
@@ -331,16 +335,21 @@ def bench_markdown(rows: list[RunRow]) -> str:
 # --- the job -----------------------------------------------------------------------------------
 def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
                   json_path: str | Path | None, out_dir: str | Path, jobs: int = 2,
-                  max_flight_time_s: float | None = None, progress: bool = True) -> dict:
+                  max_flight_time_s: float | None = None, progress: bool = True,
+                  config_path: str | Path | None = None) -> dict:
     """Run every (room, strategy, seed) mission (``jobs`` processes at a time, at most one per
     core; 0 = inline); write ``summary.json``, ``summary.md`` and ``coverage_<room>.png`` in
     ``out_dir`` (and the JSON at ``json_path``); return the JSON: ``runs`` (one row per run,
     :data:`ROW_KEYS` plus ``out_dir``), ``failures`` (the failed rows), ``summary`` (per
     group, ``totals``) and ``table`` (Markdown)."""
+    from monoexplore.mission.config import load_mission_config
+
+    cfg_path = None if config_path is None else str(Path(config_path).resolve())
+    load_mission_config(cfg_path)  # a bad file fails here, before any mission flies
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     labels = room_labels(rooms)
-    grid = [RunSpec(r, s, n, run_dir(out, r, s, n, labels[r]), max_flight_time_s)
+    grid = [RunSpec(r, s, n, run_dir(out, r, s, n, labels[r]), max_flight_time_s, cfg_path)
             for r in rooms for s in strategies for n in seeds]  # fmt: skip
     results = run_grid(grid, jobs, progress)
     rows = [row for row, _ in results]

@@ -9,9 +9,14 @@ hardware, identify again.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
 
 from monoexplore.bus import EncodeOptions, RecorderConfig
+from monoexplore.config import from_mapping, to_mapping
 from monoexplore.control.config import ControlConfig, TargetConfig
 from monoexplore.errors import ConfigError
 from monoexplore.explore.blank_view import BlankViewConfig
@@ -140,3 +145,57 @@ class MissionConfig:
     floor_view: FloorViewConfig = field(default_factory=FloorViewConfig)
     recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(
         encode=EncodeOptions(jpeg_quality=75)))  # (ours) 75: a third of q90's bytes
+
+
+# --- configuration at the edge (issue 12) ------------------------------------------------------
+def _merge(base: dict, over: Mapping, path: str = "") -> dict:
+    """``over`` laid onto ``base`` key by key (nested mappings merge; anything else replaces);
+    keys ``base`` lacks are kept so that the strict loader names them."""
+    out = dict(base)
+    for k, v in over.items():
+        if not isinstance(k, str):
+            raise ConfigError(f"{path or 'config'}: keys must be strings, got {k!r}")
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v, f"{path}.{k}" if path else k)
+        else:
+            out[k] = v
+    return out
+
+
+def mission_config_from(data: Mapping | None, base: MissionConfig | None = None
+                        ) -> MissionConfig:
+    """``data`` (any part of the tree, e.g. ``{"explore": {"raycast": {...}}}``) over ``base``
+    (default: the mission defaults, which differ from the components' class defaults, e.g.
+    the simulator's fusion extrinsics). Unknown keys and bad values raise ConfigError with
+    the dotted path."""
+    base = base or MissionConfig()
+    if data is None:
+        return base
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"config: expected a mapping at the top, got {type(data).__name__}")
+    return from_mapping(MissionConfig, _merge(to_mapping(base), data))
+
+
+def load_mission_config(path: str | Path | None) -> MissionConfig:
+    """``--config FILE``: a YAML file with any part of the tree (None: the defaults)."""
+    if path is None:
+        return MissionConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {p} does not exist")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        what = getattr(exc, "problem", None) or type(exc).__name__
+        raise ConfigError(f"config file {p} is not valid YAML: {what}{where}") from None
+    try:
+        return mission_config_from(data)
+    except ConfigError as exc:
+        raise ConfigError(f"config file {p}: {exc}") from None
+
+
+def mission_config_yaml(cfg: MissionConfig) -> str:
+    """The whole effective tree as YAML (``config show``, a run's ``config.yaml``)."""
+    return yaml.safe_dump(to_mapping(cfg), sort_keys=False)

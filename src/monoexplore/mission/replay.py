@@ -7,15 +7,17 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import yaml
+
 from monoexplore.bus import Bus, read_recording, scan_recording
 from monoexplore.bus.errors import RecordingError
 from monoexplore.clock import SimClock
-from monoexplore.errors import DatasetError
+from monoexplore.errors import ConfigError, DatasetError
 from monoexplore.explore import Planner
 from monoexplore.explore.config import ExploreConfig, StrategyKind
 from monoexplore.fusion.types import FusionEvent
 from monoexplore.messages import DroneState, Event, Strategy
-from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.config import MissionConfig, mission_config_from
 from monoexplore.mission.nodes import (
     NOTHING_TO_EXPLORE,
     TASK_FAILED,
@@ -59,12 +61,21 @@ def replay_run(mcap_path: str | Path, explore: ExploreConfig | None = None) -> d
     if info.message_count == 0:  # not an MCAP, or one cut before its first message
         raise RecordingError(f"{path} holds no recorded messages: not a monoexplore recording")
     meta = info.metadata.get("monoexplore", {})
-    cfg = explore or MissionConfig().explore
-    if explore is None and "strategy" in meta:
+    # the run's own configuration (issue 12: recorded with it); older recordings: defaults
+    mission = MissionConfig()
+    if "config_yaml" in meta:
+        try:
+            mission = mission_config_from(yaml.safe_load(meta["config_yaml"]))
+        except (yaml.YAMLError, ConfigError) as exc:
+            raise RecordingError(f"{path}: its recorded configuration does not load: "
+                                 f"{exc}") from None
+    cfg = explore or mission.explore
+    if explore is None and "strategy" in meta and "config_yaml" not in meta:
         cfg = dataclasses.replace(cfg, strategy=StrategyKind(meta["strategy"]))
     clock = SimClock()
     bus = Bus(clock, mission_registry())
-    node = ExplorationNode(bus, Planner(cfg), MissionConfig().mission.view_period_ms * 1_000_000)
+    node = ExplorationNode(bus, Planner(cfg), mission.mission.view_period_ms * 1_000_000,
+                           mission.blank_view)
     replayed: list[dict] = []
     bus.subscribe("/planner/strategy", lambda s: replayed.append(decision_record(s, "action"))
                   if s.drone_state is DroneState.SENDING_ACTION else None)

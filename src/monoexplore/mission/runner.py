@@ -22,6 +22,7 @@ from monoexplore.bus import Bus, McapRecorder
 from monoexplore.control import PidController
 from monoexplore.drone.interface import Drone
 from monoexplore.eval import Outcome, RunReport, write_report
+from monoexplore.eval.report import atomic_write
 from monoexplore.explore import Planner
 from monoexplore.explore.config import StrategyKind
 from monoexplore.fusion import StateEstimator
@@ -36,7 +37,7 @@ from monoexplore.messages import (
 )
 from monoexplore.mission.commands import CommandSource, OperatorCommand
 from monoexplore.mission.communication import CommunicationNode
-from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.config import MissionConfig, mission_config_yaml
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
 from monoexplore.mission.nodes import (
     BlankViewNode,
@@ -223,7 +224,10 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     wall, failure = 0.0, None
     record: RunRecord | None = None
     error: BaseException | None = None
-    meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy}
+    config_yaml = mission_config_yaml(cfg)
+    atomic_write(out / "config.yaml", config_yaml)  # what replay and a re-run use
+    meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy,
+            "config_yaml": config_yaml}
 
     def score(run: RunRecord) -> RunReport:
         run = dataclasses.replace(run, peak_rss_mb=peak_rss_mb())
