@@ -1,5 +1,5 @@
-import re
 import enum
+import re
 from dataclasses import dataclass, field
 
 import pytest
