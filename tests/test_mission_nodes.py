@@ -351,3 +351,36 @@ def test_fusion_node_drops_the_old_maps_cloud_on_a_reset():
     node._raw = PointCloud(Header(1, 0, "slam"), box_room_cloud())
     node._emit([Event(Header(0, 0, "map"), "slam_map_reset", {"map_id": 1})])
     assert node._raw is None  # never transformed with the new map's similarity
+
+
+def test_the_fallback_landing_trusts_navdata_only() -> None:
+    """When the loop fails the runner lands the drone directly; touchdown comes from the
+    drone's own navdata flight state. The fake has no simulator truth to read at all."""
+    from types import SimpleNamespace
+
+    from monoexplore.messages import CmdVel, FlightState, Header, Navdata
+    from monoexplore.mission.runner import _emergency_landing
+
+    class NavdataOnlyDrone:
+        def __init__(self) -> None:
+            self.landing, self.spins, self.sent = False, 0, []
+
+        def send(self, cmd: CmdVel) -> None:
+            self.sent.append(cmd)
+
+        def land(self) -> None:
+            self.landing = True
+
+        def spin(self, duration_ns: int) -> list:
+            self.spins += 1
+            state = FlightState.LANDED if self.spins >= 4 else FlightState.LANDING
+            return [Navdata(Header(0, self.spins * duration_ns, "base_link"), 0, 0, 0, 0, 0,
+                            0, 0.5, 80.0, state)]
+
+    drone = NavdataOnlyDrone()
+    comm = SimpleNamespace(sm=SimpleNamespace(reason=None), touchdown_ns=None)
+    mission = SimpleNamespace(drone=drone, comm=comm, now_ns=123)
+    assert _emergency_landing(mission) == "emergency landing"
+    assert drone.landing and drone.sent == [CmdVel()]
+    assert drone.spins == 4  # stopped at the first LANDED navdata, not at the timeout
+    assert comm.touchdown_ns == 123 and comm.sm.reason is not None

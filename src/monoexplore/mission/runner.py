@@ -30,7 +30,9 @@ from monoexplore.messages import (
     CmdVel,
     DroneState,
     Event,
+    FlightState,
     Header,
+    Navdata,
     OccupancyGrid,
     PoseStamped,
     Strategy,
@@ -271,14 +273,17 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
 
 
 def _emergency_landing(mission: Mission, timeout_s: float = 20.0) -> str:
-    """The loop failed (an exception or a signal): land the drone directly, no autonomy."""
+    """The loop failed (an exception or a signal): land the drone directly, no autonomy.
+    Touchdown is judged from the drone's own navdata flight state, as on a real drone (never
+    the simulator's truth)."""
     mission.comm.sm.reason = mission.comm.sm.reason or LandingReason.ABORTED
     with contextlib.suppress(Exception):
         mission.drone.send(CmdVel())
         mission.drone.land()
         for _ in range(int(timeout_s / 0.1)):
-            mission.drone.spin(100 * _MS)
-            if mission.drone.truth.flight_state.name in ("LANDED", "CRASHED"):
+            states = [m.state for m in mission.drone.spin(100 * _MS) if isinstance(m, Navdata)]
+            if states and states[-1] in (FlightState.LANDED, FlightState.CRASHED,
+                                         FlightState.EMERGENCY):
                 break
     mission.comm.touchdown_ns = mission.comm.touchdown_ns or mission.now_ns
     return "emergency landing"
