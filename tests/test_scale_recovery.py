@@ -133,11 +133,16 @@ def _good_frames(bus: Bus, t_ns: int, quality: str = "good") -> None:
         "has_pose": False, "events": []}))
 
 
-def _run(clock, bus, comm, seconds: float, t0: int = 0, quality: str = "good") -> int:
+def _run(clock, bus, comm, seconds: float, t0: int = 0, quality: str = "good",
+         before=None) -> int:
+    """50 Hz ticks of hovering navdata, an image and a SLAM status of ``quality``;
+    ``before(t)`` first in each tick."""
     t = t0
     for _ in range(int(seconds * 50)):
         t += 20 * MS
         clock.set_ns(t)
+        if before is not None:
+            before(t)
         bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
                                               90.0, FlightState.HOVERING))
         bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
@@ -245,21 +250,15 @@ def _turn_comm(blind_wait_s: float = 20.0):
 
 
 def _fly_turn(clock, bus, comm, fusion, seconds: float, t0: int, quality: str) -> int:
-    """50 Hz ticks; the drone's yaw follows the held waypoint (and the SLAM says ``quality``)."""
-    t = t0
-    for _ in range(int(seconds * 50)):
-        t += 20 * MS
-        clock.set_ns(t)
+    """The drone's yaw follows the held waypoint (and the SLAM says ``quality``)."""
+
+    def follow(_t: int) -> None:
         target = comm.control.pid.target
         if target is not None:
             fusion.yaw = target.yaw
         fusion.tracking = TrackingQuality(quality)  # the filter dead-reckons while lost
-        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
-                                              90.0, FlightState.HOVERING))
-        bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
-        _good_frames(bus, t, quality)
-        comm.tick(t)
-    return t
+
+    return _run(clock, bus, comm, seconds, t0, quality, before=follow)
 
 
 def _start_turn(clock, bus, comm, fusion) -> int:
