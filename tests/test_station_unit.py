@@ -445,3 +445,28 @@ def test_replay_shows_the_recorded_probe_and_the_overlay_at_the_ekf_pose(tmp_pat
     cam_msg = json.loads(hub.latest("camera"))
     assert cam_msg["features_at"] == "EKF pose"
     np.testing.assert_allclose(cam_msg["features"], px_true, atol=0.1)  # JSON: 0.1 px rounding
+
+
+def test_a_live_session_flies_and_records_the_given_config(tmp_path):
+    import dataclasses
+
+    from monoexplore.mission.config import MissionConfig, load_mission_config
+    from monoexplore.station.live import LiveSession
+
+    base = MissionConfig()
+    cfg = dataclasses.replace(base, mission=dataclasses.replace(base.mission,
+                                                                blind_wait_s=5.0))
+    session = LiveSession("airlab", 1, tmp_path, None, cfg)
+    assert session.mcfg == cfg
+    assert load_mission_config(tmp_path / "config.yaml") == cfg
+    assert "blind_wait_s: 5.0" in session._meta["config_yaml"]
+
+
+def test_station_refuses_a_bad_config_before_serving(tmp_path, capsys):
+    from monoexplore.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("station: {}\n")
+    assert main(["station", "--config", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert "unknown config key(s): station" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

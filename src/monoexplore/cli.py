@@ -157,9 +157,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_station(args: argparse.Namespace) -> int:
+    from monoexplore.mission.config import load_mission_config
     from monoexplore.station import run_station
 
-    return run_station(args.room, args.seed, args.host, args.port, args.out, args.replay)
+    mission = load_mission_config(args.config)  # before anything is started
+    return run_station(args.room, args.seed, args.host, args.port, args.out, args.replay,
+                       mission_config=mission)
 
 
 def _seeds(text: str) -> list[int]:
@@ -291,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None, help="folder for run.mcap (default a temp folder)")
     s.add_argument("--replay", default=None, metavar="RUN.MCAP",
                    help="serve a recorded flight with a time slider instead")
+    s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     s.set_defaults(func=cmd_station)
 
     s = sub.add_parser("identify", help="fit the EKF motion model to a recorded flight")

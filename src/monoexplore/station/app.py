@@ -15,13 +15,16 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from monoexplore.errors import MonoexploreError
 from monoexplore.station.config import StationConfig
 from monoexplore.station.hub import Hub, new_token
 from monoexplore.station.producer import Producer
 from monoexplore.station.server import StationServer
+
+if TYPE_CHECKING:
+    from monoexplore.mission.config import MissionConfig
 
 
 class StationApp:
@@ -88,8 +91,10 @@ class StationApp:
 
 def run_station(room: str = "airlab", seed: int = 1, host: str = "127.0.0.1", port: int = 8765,
                 out: str | Path | None = None, replay: str | Path | None = None,
-                config: StationConfig | None = None) -> int:
-    """Serve the ground station until Ctrl-C (then land and finish ``run.mcap``)."""
+                config: StationConfig | None = None,
+                mission_config: MissionConfig | None = None) -> int:
+    """Serve the ground station until Ctrl-C (then land and finish ``run.mcap``);
+    ``mission_config`` (``--config FILE``) flies the live mission."""
     import dataclasses
 
     cfg = dataclasses.replace(config or StationConfig(), host=host, port=port)
@@ -101,7 +106,7 @@ def run_station(room: str = "airlab", seed: int = 1, host: str = "127.0.0.1", po
         from monoexplore.station.live import LiveSession
 
         out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="station-"))
-        session = LiveSession(room, seed, out_dir, cfg)
+        session = LiveSession(room, seed, out_dir, cfg, mission_config)
     app = StationApp(session, cfg).start()
     print(f"monoexplore station ({session.mode}): open {app.url}", flush=True)
     print(f"read-only viewers: {app.viewer_url}", flush=True)

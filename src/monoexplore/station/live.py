@@ -19,9 +19,10 @@ import yaml
 
 from monoexplore.bus import McapRecorder
 from monoexplore.errors import MonoexploreError
+from monoexplore.eval.report import atomic_write
 from monoexplore.messages import CmdVel, Event, Header
 from monoexplore.mission.commands import CommandRequest, CommandSource, OperatorCommand
-from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.config import MissionConfig, mission_config_yaml
 from monoexplore.mission.runner import Mission
 from monoexplore.mission.state_machine import MissionState
 from monoexplore.station import payloads as pl
@@ -54,10 +55,13 @@ class LiveSession:
         self.out.mkdir(parents=True, exist_ok=True)
         self.recording = self.out / "run.mcap"
         self.mcfg = mission_config or MissionConfig()
+        self._config_yaml = mission_config_yaml(self.mcfg)
+        atomic_write(self.out / "config.yaml", self._config_yaml)  # like an explore run
         self.seed = seed
         self._make_drone = make_sim_drone
         self._meta = {"room": self.room.name, "seed": str(seed), "strategy":
-                      self.mcfg.explore.strategy.value, "station": "live"}
+                      self.mcfg.explore.strategy.value, "station": "live",
+                      "config_yaml": self._config_yaml}
         self._cmds: queue.SimpleQueue[CommandRequest] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
