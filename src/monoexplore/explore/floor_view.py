@@ -131,10 +131,9 @@ class FloorView:
     def add(self, frame: FloorFrame) -> np.ndarray:
         """Keep ``frame``; return the floor points (map frame, (N, 3), z >= floor) it proves
         against the best partner kept before it (none: an empty array)."""
-        a = self.pick_partner(frame)
+        low = frame.T_map_cam[2, 3] < self.cfg.min_camera_height_m
+        a = None if low else self.pick_partner(frame)
         self.frames.append(frame)
-        if frame.T_map_cam[2, 3] < self.cfg.min_camera_height_m:
-            a = None
         del self.frames[:-self.cfg.history]
         if a is None:
             return np.zeros((0, 3))
@@ -192,23 +191,26 @@ def floor_points(camera: CameraModel, rays_cam: np.ndarray, shape: tuple[int, in
     inside = ((uv[:, 0] >= m) & (uv[:, 0] < camera.width - 1 - m) & (uv[:, 1] >= m)
               & (uv[:, 1] < camera.height - 1 - m))
     ok &= in_a & inside
+    # each competing plane's prediction in a, and whether b's ray reaches it (a plane above
+    # the camera is not a candidate for b's pixels)
+    alts = []
+    for h in cfg.alt_heights_m:
+        Y, down = _plane_hits(rays, cb, h)
+        uv_h, in_h = _project(camera, a.T_map_cam, Y)
+        alts.append((h, uv_h, down & in_h))
     # the lowest competing plane must be told apart by the baseline (the others lie further)
-    Y, ok_alt = _plane_hits(rays, cb, min(cfg.alt_heights_m))
-    uv_low, in_low = _project(camera, a.T_map_cam, Y)
+    _, uv_low, ok_low = min(alts, key=lambda t: t[0])
     disparity = np.hypot(*(uv - uv_low).T)
-    ok &= ok_alt & in_low & (disparity >= cfg.min_disparity_px)
+    ok &= ok_low & (disparity >= cfg.min_disparity_px)
     if not ok.any():
         return np.zeros((0, 3))
     s = cfg.stride_px
-    v, u = np.mgrid[s // 2:camera.height:s, s // 2:camera.width:s]
-    grid_b = cv2.remap(b.grey, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR)
+    grid_b = np.ascontiguousarray(b.grey[s // 2::s, s // 2::s])  # the tested pixels of b
     ncc, std = _ncc(_warp(a.grey, uv, shape), grid_b, cfg.window_px)
     ncc_alt = np.full(shape, -1.0, dtype=np.float32)
-    for h in cfg.alt_heights_m:  # a plane above the camera is not a candidate for b's pixels
-        Y, down = _plane_hits(rays, cb, h)
-        uv_h, in_h = _project(camera, a.T_map_cam, Y)
+    for _, uv_h, ok_h in alts:
         c, _ = _ncc(_warp(a.grey, uv_h, shape), grid_b, cfg.window_px)
-        ncc_alt = np.maximum(ncc_alt, np.where((down & in_h).reshape(shape), c, -1.0))
+        ncc_alt = np.maximum(ncc_alt, np.where(ok_h.reshape(shape), c, -1.0))
     # every pixel of the window must be testable: erode the validity mask by the window
     valid = cv2.erode(ok.reshape(shape).astype(np.uint8),
                       np.ones((cfg.window_px, cfg.window_px), np.uint8)).astype(bool)
