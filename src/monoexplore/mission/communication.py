@@ -437,7 +437,12 @@ class CommunicationNode:
             g = self._blind_goal = self.task.goal
             self.bus.publish("/events", event(self.bus, BLIND_TURN, {
                 "x": g.x, "y": g.y, "yaw": round(g.yaw, 4)}))
-        return (now_ns - self._blind_since) * 1e-9 <= m.blind_wait_s
+        return not self._blind_over(now_ns)
+
+    def _blind_over(self, now_ns: int) -> bool:
+        """A blind turn began more than ``mission.blind_wait_s`` ago (False: none going on)."""
+        return self._blind_since is not None and (
+            (now_ns - self._blind_since) * 1e-9 > self.cfg.mission.blind_wait_s)
 
     def _end_blind(self, now_ns: int, regained: bool) -> None:
         if self._blind_since is None:
@@ -510,8 +515,7 @@ class CommunicationNode:
         ``mission.blind_wait_s``, and only good tracking again counts as recovered."""
         m = self.cfg.mission
         blind = self._blind_since is not None
-        blind_over = blind and (now_ns - self._blind_since) * 1e-9 > m.blind_wait_s
-        if (self._tracking_lost() and not blind) or blind_over:
+        if (self._tracking_lost() and not blind) or self._blind_over(now_ns):
             # after a blind turn, lost or on a new map that is still not trusted: back to
             # the thesis's recovery (the old view, where the atlas can relocalise) rather
             # than 40 s of excitation and a landing (gen-2, training)
