@@ -3,6 +3,10 @@ failure after the last attempt, and a closed-loop run on the synthetic drone."""
 
 from __future__ import annotations
 
+import math
+
+import pytest
+
 from _closed_loop import Loop
 from _states import make_state
 from _synth_drone import SynthConfig
@@ -30,16 +34,19 @@ class Driver:
 
     def __init__(self, cfg: AutoInitConfig | None = None) -> None:
         self.ai = AutoInit(cfg)
-        self.t, self.z, self.actions, self.phases = 0.0, 1.0, [], []
+        self.t, self.z, self.yaw, self.actions, self.phases = 0.0, 1.0, 0.0, [], []
 
     def step(self, slam: SlamStatus, dt: float = 0.05):
-        out = self.ai.update(int(self.t * S_NS), make_state(pos=(0.0, 0.0, self.z)), slam)
+        out = self.ai.update(int(self.t * S_NS), make_state(pos=(0.0, 0.0, self.z), yaw=self.yaw),
+                             slam)
         self.actions += [a for a in out.actions if not isinstance(a, SendCommand | HoldPosition)]
         for a in out.actions:
             if isinstance(a, SendCommand):
                 self.z += 1.5 * a.cmd.linear_z * dt
             if isinstance(a, HoldPosition):
                 self.z += max(-0.02, min(0.02, a.target.z - self.z))
+                err = math.remainder(a.target.yaw - self.yaw, math.tau)
+                self.yaw = math.remainder(self.yaw + max(-0.03, min(0.03, err)), math.tau)
         if not self.phases or self.phases[-1] is not self.ai.phase:
             self.phases.append(self.ai.phase)
         self.t += dt
@@ -68,11 +75,43 @@ def test_happy_path_takes_two_keyframes_then_moves_vertically() -> None:
 def test_failed_initialisation_retries_in_the_other_direction() -> None:
     d = Driver()
     d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
-    d.until(Phase.WAIT_FIRST, SlamStatus.INITIALISING)  # the second keyframe never tracks
+    d.until(Phase.TURNING, SlamStatus.INITIALISING)  # the second keyframe never tracks
     assert d.ai.attempts == 1 and not d.ai.going_up and d.actions[-1] == ResetSlam()
+    d.until(Phase.WAIT_FIRST, SlamStatus.INITIALISING)
     z_before = d.z
     d.until(Phase.SETTLING, SlamStatus.INITIALISING)
     assert d.z < z_before - 0.5  # this time down (0.6 m)
+
+
+def test_a_retry_first_turns_a_quarter_turn_on_the_spot() -> None:
+    d = Driver()
+    d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
+    d.until(Phase.TURNING, SlamStatus.INITIALISING)
+    out = d.step(SlamStatus.INITIALISING)
+    hold = [a for a in out.actions if isinstance(a, HoldPosition)]
+    assert hold and hold[0].target.yaw == pytest.approx(math.pi / 2)
+    assert (hold[0].target.x, hold[0].target.y) == (0.0, 0.0)  # no translation
+    d.until(Phase.WAIT_FIRST, SlamStatus.INITIALISING)
+    assert abs(d.yaw - math.pi / 2) < AutoInitConfig().turn_tolerance_rad
+    d.until(Phase.TURNING, SlamStatus.INITIALISING)  # fails again: the next quarter
+    d.step(SlamStatus.INITIALISING)
+    assert d.ai._turn_goal.yaw == pytest.approx(math.pi, abs=0.2)
+
+
+def test_without_a_retry_turn_it_tries_the_same_view_again() -> None:
+    d = Driver(AutoInitConfig(retry_turn_rad=0.0))
+    d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
+    d.until(Phase.CLIMBING, SlamStatus.INITIALISING)
+    assert Phase.TURNING not in d.phases and d.ai.attempts == 1 and d.yaw == 0.0
+
+
+def test_airborne_start_resets_the_slam_without_a_take_off() -> None:
+    d = Driver()
+    d.ai = AutoInit(airborne=True)
+    d.until(Phase.CLIMBING, SlamStatus.INITIALISING)
+    assert d.actions == [ResetSlam(), TakeKeyframe()]
+    assert d.phases == [Phase.WAIT_FIRST, Phase.CLIMBING]
+    assert d.t < 1.5  # no rise time: it is already flying
 
 
 def test_gives_up_after_the_last_attempt() -> None:

@@ -4,6 +4,7 @@ mission holds, excites the scale with vertical moves, and resumes or lands in bo
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -111,14 +112,17 @@ class _Fusion:
     current = predicted
 
 
-def _comm():
+def _comm(**mission: object):
+    import dataclasses
+
     from monoexplore.mission.communication import CommunicationNode
 
     clock = SimClock()
     bus = Bus(clock, mission_registry())
     fusion = _Fusion()
-    comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()),
-                             MissionConfig())
+    cfg = MissionConfig()
+    cfg = dataclasses.replace(cfg, mission=dataclasses.replace(cfg.mission, **mission))
+    comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()), cfg)
     states: list[str] = []
     bus.subscribe("/mission/state", lambda e: states.append(e.detail["to"]))
     comm.sm.state, comm.started, comm._airborne_once = MissionState.HOVERING, True, True
@@ -165,12 +169,65 @@ def test_an_unscaled_map_sends_the_mission_to_scale_recovery_and_back() -> None:
 
 
 def test_a_scale_that_never_comes_back_lands_the_drone() -> None:
-    clock, bus, comm, fusion, states = _comm()
+    clock, bus, comm, fusion, states = _comm(max_reinits=0)
     fusion.std = 0.5  # aligned, but the scale does not converge
     _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 2.0)
     assert states[:2] == ["scale_recovery", "landing"]
     assert comm.sm.reason is LandingReason.LOST
     assert comm.stop_reason == "scale_recovery_failed"
+
+
+def _events(bus: Bus) -> list[Event]:
+    seen: list[Event] = []
+    bus.subscribe("/events", seen.append)
+    return seen
+
+
+def test_a_failed_scale_recovery_starts_a_new_map_in_the_air_that_restores_the_scale() -> None:
+    clock, bus, comm, fusion, states = _comm()
+    seen = _events(bus)
+    fusion.std = 0.5
+    t = _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 1.0)
+    assert states == ["scale_recovery", "reinitialising"] and comm.reinits == 1
+    fusion.std = 0.03  # the new map's scale converges
+    _run(clock, bus, comm, 20.0, t)
+    assert states == ["scale_recovery", "reinitialising", "hovering"]
+    names = [e.name for e in seen]
+    assert "slam_reset" in names  # a new map ...
+    assert not any(e.name == "drone_command" and e.detail.get("action") == "takeoff"
+                   for e in seen)  # ... started in the air
+    assert comm.stop_reason is None
+
+
+def test_a_scale_that_never_comes_back_is_retried_on_new_maps_then_lands() -> None:
+    clock, bus, comm, fusion, states = _comm()
+    fusion.std = 0.5
+    _run(clock, bus, comm, 3 * (comm.cfg.scale_recovery.timeout_s + 20.0))
+    assert comm.reinits == comm.cfg.mission.max_reinits == 2
+    assert states == ["scale_recovery", "reinitialising", "hovering"] * 2 + [
+        "scale_recovery", "landing", "landed"][:len(states) - 6]
+    assert comm.stop_reason == "scale_recovery_failed"
+
+
+def test_a_new_map_that_never_initialises_lands_after_turning_to_other_views() -> None:
+    clock, bus, comm, fusion, _states = _comm()
+    fusion.std = 0.5
+    t = _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 1.0)
+    assert comm.sm.state is MissionState.REINITIALISING
+    yaws: set[float] = set()
+
+    def note_yaw(_t: int) -> None:
+        target = comm.control.pid.target
+        if target is not None:
+            yaws.add(round(target.yaw, 2))
+
+    _run(clock, bus, comm, 120.0, t, quality="lost", before=note_yaw)
+    assert comm.sm.state in (MissionState.LANDING, MissionState.LANDED)
+    assert comm.stop_reason == "reinit_failed" and comm.sm.reason is LandingReason.LOST
+    assert comm.autoinit.attempts == comm.cfg.control.autoinit.max_attempts
+    # it turned between attempts (a plain wall fails every time), each time a quarter turn
+    # from where it faced (this filter's heading never moves, so always to +90 degrees)
+    assert yaws == {0.0, round(math.pi / 2, 2)}
 
 
 def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight() -> None:

@@ -3,6 +3,12 @@
 vertical move away and back to settle the metric scale (REFERENCES: "flying 1 m up and down
 afterwards gives a good scale estimate").
 
+(ours) A retry first turns on the spot by ``retry_turn_rad``: the view that failed is often a
+plain wall (issue 11: 0-70 % of a room's walls carry no texture), and trying the same view again
+fails the same way. A pure turn never translates the drone. ``airborne=True`` starts the step in
+the air (re-initialisation after a lost map): no take-off, no rise, a SLAM reset, then the same
+keyframe-climb-keyframe sequence.
+
 ``update(now_ns, state, slam) -> StepOutput(status, actions)``; the caller executes the actions
 (take off, send a command, hold a waypoint with the PID, ask the SLAM for a keyframe or a reset).
 Phases move only along :data:`TRANSITIONS`; a retry past ``max_attempts`` fails the step.
@@ -16,7 +22,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from monoexplore.control.config import AutoInitConfig
-from monoexplore.control.pid import Waypoint
+from monoexplore.control.pid import Waypoint, wrap
 from monoexplore.fusion.types import FilterState
 from monoexplore.messages import CmdVel
 
@@ -72,6 +78,7 @@ class StepOutput:
 class Phase(enum.Enum):
     START = "start"
     RISING = "rising"
+    TURNING = "turning"  # (ours) before a retry: face another way
     WAIT_FIRST = "wait_first"
     CLIMBING = "climbing"
     SETTLING = "settling"
@@ -86,6 +93,8 @@ class Trigger(enum.Enum):
     BEGIN = "begin"
     TIME_UP = "time_up"
     HEIGHT_REACHED = "height_reached"
+    HEADING_REACHED = "heading_reached"
+    AIRBORNE = "airborne"
     SLAM_INITIALISING = "slam_initialising"
     SLAM_NOT_INITIALISING = "slam_not_initialising"
     SLAM_TRACKING = "slam_tracking"
@@ -93,19 +102,22 @@ class Trigger(enum.Enum):
 
 _P, _T = Phase, Trigger
 _KF, _RESET = (TakeKeyframe(),), (ResetSlam(),)
-#: (phase, trigger) -> (next phase, one-off actions). A transition to WAIT_FIRST is a retry.
+#: (phase, trigger) -> (next phase, one-off actions). A transition to TURNING is a retry.
 TRANSITIONS: Mapping[tuple[Phase, Trigger], tuple[Phase, tuple[Action, ...]]] = MappingProxyType({
     (_P.START, _T.BEGIN): (_P.RISING, (Takeoff(), ResetSlam())),
+    (_P.START, _T.AIRBORNE): (_P.WAIT_FIRST, _RESET),
     (_P.RISING, _T.TIME_UP): (_P.WAIT_FIRST, ()),
+    (_P.TURNING, _T.HEADING_REACHED): (_P.WAIT_FIRST, ()),
+    (_P.TURNING, _T.TIME_UP): (_P.WAIT_FIRST, ()),
     (_P.WAIT_FIRST, _T.TIME_UP): (_P.CLIMBING, _KF),
     (_P.CLIMBING, _T.HEIGHT_REACHED): (_P.SETTLING, ()),
     (_P.CLIMBING, _T.TIME_UP): (_P.SETTLING, ()),
     (_P.CLIMBING, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),  # an automatic initialiser finished
     (_P.SETTLING, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),
     (_P.SETTLING, _T.SLAM_INITIALISING): (_P.WAIT_SECOND, _KF),
-    (_P.SETTLING, _T.SLAM_NOT_INITIALISING): (_P.WAIT_FIRST, _RESET),
+    (_P.SETTLING, _T.SLAM_NOT_INITIALISING): (_P.TURNING, _RESET),
     (_P.WAIT_SECOND, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),
-    (_P.WAIT_SECOND, _T.TIME_UP): (_P.WAIT_FIRST, _RESET),
+    (_P.WAIT_SECOND, _T.TIME_UP): (_P.TURNING, _RESET),
     (_P.SCALE_AWAY, _T.HEIGHT_REACHED): (_P.SCALE_BACK, ()),
     (_P.SCALE_AWAY, _T.TIME_UP): (_P.SCALE_BACK, ()),
     (_P.SCALE_BACK, _T.HEIGHT_REACHED): (_P.DONE, ()),
@@ -114,10 +126,12 @@ TRANSITIONS: Mapping[tuple[Phase, Trigger], tuple[Phase, tuple[Action, ...]]] = 
 
 
 class AutoInit:
-    def __init__(self, cfg: AutoInitConfig | None = None) -> None:
+    def __init__(self, cfg: AutoInitConfig | None = None, airborne: bool = False) -> None:
         self.cfg = cfg or AutoInitConfig()
+        self.airborne = airborne
         self.phase = Phase.START
         self.attempts = 0
+        self._turn_goal: Waypoint | None = None
         self.going_up = True
         self._since_ns = 0
         self._z0 = 0.0
@@ -145,7 +159,12 @@ class AutoInit:
         c, p, t = self.cfg, self.phase, self._elapsed(now_ns)
         z = float(state.position[2])
         if p is Phase.START:
-            return Trigger.BEGIN
+            return Trigger.AIRBORNE if self.airborne else Trigger.BEGIN
+        if p is Phase.TURNING:
+            g = self._turn_goal
+            if g is None or abs(wrap(state.yaw - g.yaw)) < c.turn_tolerance_rad:
+                return Trigger.HEADING_REACHED
+            return Trigger.TIME_UP if t >= c.turn_timeout_s else None
         if p is Phase.RISING:
             return Trigger.TIME_UP if t >= c.rise_time_s else None
         if p is Phase.WAIT_FIRST:
@@ -173,11 +192,17 @@ class AutoInit:
 
     def _enter(self, phase: Phase, now_ns: int, state: FilterState) -> None:
         c, z = self.cfg, float(state.position[2])
-        if phase is Phase.WAIT_FIRST and self.phase is not Phase.RISING:  # a retry
+        if phase is Phase.TURNING:  # a retry
             self.attempts += 1
             self.going_up = not self.going_up
             if self.attempts >= c.max_attempts:
                 phase = Phase.FAILED
+            elif c.retry_turn_rad == 0.0:
+                phase = Phase.WAIT_FIRST  # tum_ardrone: try the same view again
+            else:
+                p = state.position
+                self._turn_goal = Waypoint(float(p[0]), float(p[1]), z,
+                                           wrap(state.yaw + c.retry_turn_rad))
         if phase is Phase.CLIMBING:
             self._z0 = z
             if z - c.init_climb_m < c.min_height_m:
@@ -194,6 +219,8 @@ class AutoInit:
     def _hold_action(self, state: FilterState) -> Action:
         """What to do continuously in the current phase."""
         c = self.cfg
+        if self.phase is Phase.TURNING and self._turn_goal is not None:
+            return HoldPosition(self._turn_goal)
         if self.phase is Phase.CLIMBING:
             climb = 0.6 * c.speed if self.going_up else -0.3 * c.speed
             return SendCommand(CmdVel(linear_z=climb))

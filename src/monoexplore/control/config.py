@@ -78,6 +78,10 @@ class AutoInitConfig:
     scale_move_timeout_s: float = ranged(6.0, 0.5, 60.0)
     min_height_m: float = ranged(0.5, 0.1, 5.0)
     max_height_m: float = ranged(2.0, 0.2, 10.0)
+    # (ours) before each retry, turn on the spot by this much (0: the same view again)
+    retry_turn_rad: float = ranged(math.pi / 2, -math.pi, math.pi, "turn before a retry")
+    turn_tolerance_rad: float = ranged(0.15, 0.01, 1.0)
+    turn_timeout_s: float = ranged(8.0, 0.5, 60.0)
 
     def __post_init__(self) -> None:
         validate_ranges(self)

@@ -114,6 +114,7 @@ _S = MissionState
 _PHASE = {_S.PTAM_TRACKING_LOST: OperatorPhase.RECOVERING,
           _S.PTAM_TRACKING_RECOVERING: OperatorPhase.RECOVERING,
           _S.SCALE_RECOVERY: OperatorPhase.RECOVERING,
+          _S.REINITIALISING: OperatorPhase.RECOVERING,
           _S.LANDING: OperatorPhase.LANDING, _S.LANDED: OperatorPhase.LANDED,
           _S.MOVING: OperatorPhase.EXPLORING}
 

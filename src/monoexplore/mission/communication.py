@@ -79,6 +79,8 @@ class CommunicationNode:
             spacing_m=m.recovery_spacing_m))
         self.scale_recovery = ScaleRecovery(config.scale_recovery)
         self.scale_recoveries = 0
+        self.reinits = 0  # new maps started in the air after a failed recovery
+        self._init_ns: int | None = None  # the current (re-)initialisation began at
         self.unscaled_flight_s = 0.0  # flown toward a target while the scale was not trusted
         self.stop_reason: str | None = None  # why the mission ended (report.json)
         self._tick_ns: int | None = None
@@ -284,7 +286,8 @@ class CommunicationNode:
             self.request(OperatorCommand.START, CommandSource.AUTO)
         self._count_unscaled(now_ns)
         self._safety(now_ns)
-        handler = {_S.INITIALISING: self._initialising, _S.HOVERING: self._hovering,
+        handler = {_S.INITIALISING: self._initialising, _S.REINITIALISING: self._initialising,
+                   _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
                    _S.SCALE_RECOVERY: self._rescaling,
                    _S.LANDING: self._landing}.get(self.sm.state)
@@ -339,6 +342,8 @@ class CommunicationNode:
         if not self.took_off:  # on the ground, waiting for the operator's TAKEOFF
             return
         m = self.cfg.mission
+        if self._init_ns is None:
+            self._init_ns = now_ns
         out = self.autoinit.update(now_ns, self.fusion.predicted(now_ns), self.slam_status())
         for a in out.actions:
             if isinstance(a, Takeoff):
@@ -353,12 +358,28 @@ class CommunicationNode:
         nav = self.nav.msg
         if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
             self._airborne_once = True
+        reinit = self.sm.state is _S.REINITIALISING
         if out.status is StepStatus.DONE:
-            self.cruise_z = self.cfg.mission.cruise_height_m or float(
-                self.fusion.current(now_ns).position[2])
-            self._fire(_E.INIT_DONE, now_ns)
-        elif out.status is StepStatus.FAILED or self.flight_time_s(now_ns) > m.init_timeout_s:
-            self._fire(_E.INIT_FAILED, now_ns)
+            if self.cruise_z is None:
+                self.cruise_z = self.cfg.mission.cruise_height_m or float(
+                    self.fusion.current(now_ns).position[2])
+            self._fire(_E.INIT_DONE, now_ns, attempts=self.autoinit.attempts)
+        elif out.status is StepStatus.FAILED or (
+                now_ns - self._init_ns) * 1e-9 > m.init_timeout_s:
+            self._fire(_E.INIT_FAILED, now_ns, attempts=self.autoinit.attempts,
+                       **({"stop_reason": "reinit_failed"} if reinit else {}))
+
+    def _reinit_or(self, failure: MissionEvent, now_ns: int, **detail: object) -> None:
+        """(ours) A recovery failed: start a new map in the air if the budget allows
+        (``mission.max_reinits``), else ``failure`` (-> LANDING)."""
+        if self.reinits >= self.cfg.mission.max_reinits:
+            self._fire(failure, now_ns, **detail)
+            return
+        self.reinits += 1
+        self.task, self._awaiting, self._answer = None, False, None
+        self.autoinit = AutoInit(self.cfg.control.autoinit, airborne=True)
+        self._init_ns = now_ns
+        self._fire(_E.REINIT_STARTED, now_ns, after=failure.value, reinit=self.reinits, **detail)
 
     def _remember(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)
@@ -503,7 +524,7 @@ class CommunicationNode:
             self.recoveries += 1
             self._fire(_E.TRACKING_REGAINED, now_ns)
         elif self.recovery.phase is RecoveryPhase.FAILED:
-            self._fire(_E.RECOVERY_FAILED, now_ns)
+            self._reinit_or(_E.RECOVERY_FAILED, now_ns)
         elif wp is None:
             self.control.hover()
         else:
@@ -544,7 +565,7 @@ class CommunicationNode:
             self._fire(_E.SCALE_RECOVERED, now_ns, moves=rec.moves)
         elif rec.phase is ScalePhase.FAILED:
             self._end_blind(now_ns, regained=False)
-            self._fire(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
+            self._reinit_or(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
         elif wp is not None:
             self.control.hold(wp, now_ns, rec.climb(height))
 

@@ -93,6 +93,11 @@ class MissionParams:
     landing_timeout_s: float = 15.0  # give up waiting for touchdown after this
     coverage_sample_s: float = 5.0  # grid snapshots for the coverage curve (<= 10 s)
     init_timeout_s: float = 120.0  # autoInit not done by then -> land (outcome "lost")
+    # (ours, issue 11) a failed tracking or scale recovery first starts a new map in the air
+    # (SLAM reset, autoInit without take-off, another view per attempt), at most this many
+    # times per mission; each is bounded by control.autoinit.max_attempts and init_timeout_s.
+    # Not after the blind-travel limit (the pose is no longer known well enough). 0: land.
+    max_reinits: int = 2
 
     def __post_init__(self) -> None:
         for name in ("min_range_m", "control_period_ms", "ekf_pose_period_ms", "view_period_ms",
@@ -115,6 +120,8 @@ class MissionParams:
         for name in ("lost_frames", "regained_frames", "nothing_retries"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"mission.{name} must be >= 1")
+        if self.max_reinits < 0:
+            raise ConfigError(f"mission.max_reinits must be >= 0, got {self.max_reinits}")
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,10 @@ SLAM loss in HOVERING or MOVING -> PTAM_TRACKING_LOST (warning with the pose, th
 not explorable, task cancelled) -> PTAM_TRACKING_RECOVERING (the emergency thread) ->
 HOVERING. A map without a trusted metric scale (after a SLAM map reset, or a scale that
 stops converging) sends HOVERING or MOVING to SCALE_RECOVERY (hold, vertical excitation) ->
-HOVERING, or LANDING when it fails in bounded time. Landing when nothing is left to explore,
+HOVERING, or LANDING when it fails in bounded time. (ours) A failed tracking or scale recovery
+may first re-initialise in the air (REINITIALISING: SLAM reset, autoInit without take-off,
+turning to another view between attempts; a bounded number per mission) -> HOVERING, or
+LANDING when that fails too. Landing when nothing is left to explore,
 at the battery reserve, at the time limit, on the user's command, when initialisation or
 recovery fails, or when the sensors go stale.
 Any (state, event) pair not in :data:`TRANSITIONS` is refused and changes nothing.
@@ -27,6 +30,7 @@ class MissionState(enum.Enum):
     PTAM_TRACKING_LOST = "ptam_tracking_lost"
     PTAM_TRACKING_RECOVERING = "ptam_tracking_recovering"
     SCALE_RECOVERY = "scale_recovery"  # (ours) no trusted metric scale: hold, excite, or land
+    REINITIALISING = "reinitialising"  # (ours) a new map in the air: autoInit, no take-off
     LANDING = "landing"
     LANDED = "landed"  # final
 
@@ -50,6 +54,7 @@ class MissionEvent(enum.Enum):
     SCALE_UNTRUSTED = "scale_untrusted"  # (ours) the map lost its metric scale / alignment
     SCALE_RECOVERED = "scale_recovered"
     SCALE_RECOVERY_FAILED = "scale_recovery_failed"
+    REINIT_STARTED = "reinit_started"  # (ours) a failed recovery starts a new map in the air
 
 
 class LandingReason(enum.Enum):
@@ -64,7 +69,7 @@ class LandingReason(enum.Enum):
 
 _S, _E = MissionState, MissionEvent
 _FLYING = (_S.INITIALISING, _S.HOVERING, _S.MOVING, _S.PTAM_TRACKING_LOST,
-           _S.PTAM_TRACKING_RECOVERING, _S.SCALE_RECOVERY)
+           _S.PTAM_TRACKING_RECOVERING, _S.SCALE_RECOVERY, _S.REINITIALISING)
 
 _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.INITIALISING, _E.INIT_DONE): _S.HOVERING,
@@ -84,6 +89,10 @@ _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.SCALE_RECOVERY, _E.SCALE_RECOVERED): _S.HOVERING,
     (_S.SCALE_RECOVERY, _E.SCALE_RECOVERY_FAILED): _S.LANDING,
     (_S.SCALE_RECOVERY, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
+    (_S.PTAM_TRACKING_RECOVERING, _E.REINIT_STARTED): _S.REINITIALISING,
+    (_S.SCALE_RECOVERY, _E.REINIT_STARTED): _S.REINITIALISING,
+    (_S.REINITIALISING, _E.INIT_DONE): _S.HOVERING,
+    (_S.REINITIALISING, _E.INIT_FAILED): _S.LANDING,
 }
 for _state in _FLYING:
     for _event in (_E.BATTERY_LOW, _E.TIME_LIMIT, _E.USER_LAND, _E.SENSORS_STALE):
