@@ -20,7 +20,13 @@ from monoexplore.slam.patch_search import (
     templates_from_samples,
     warped_template_coords,
 )
-from monoexplore.slam.pyramid import build_mosaic, build_pyramid, small_blurry_image, to_grey
+from monoexplore.slam.pyramid import (
+    brighten,
+    build_mosaic,
+    build_pyramid,
+    small_blurry_image,
+    to_grey,
+)
 from monoexplore.slam.se3 import so3_exp
 from monoexplore.slam.state import TRANSITIONS, Outcome, classify_quality, transition
 from monoexplore.slam.types import SlamEvent
@@ -258,3 +264,31 @@ def test_map_counts_observations_and_culls_consistently() -> None:
     assert np.allclose(snap.keyframe_poses[1][:3, 3], [0.2, 0.0, 0.0])  # T_world_cam
     view = m.tracking_view()
     assert np.allclose(view.src_P, view.xyz)  # source keyframe 0 is the world frame
+
+
+def test_a_dark_frame_is_brightened_by_one_gain_and_a_bright_one_left_alone() -> None:
+    rng = np.random.default_rng(0)
+    dark = rng.integers(5, 35, size=(64, 96)).astype(np.uint8)  # mean ~20
+    out = brighten(dark, 50.0, 3.0)
+    gain = 50.0 / float(dark[::4, ::4].mean())
+    np.testing.assert_array_equal(out, np.clip(np.round(dark * gain), 0, 255).astype(np.uint8))
+    very_dark = (dark // 8).astype(np.uint8)  # mean ~2: the gain is capped
+    np.testing.assert_array_equal(brighten(very_dark, 50.0, 3.0), very_dark * 3)
+    bright = (dark + 60).astype(np.uint8)
+    assert brighten(bright, 50.0, 3.0) is bright
+    assert brighten(dark, 50.0, 1.0) is dark  # max gain 1: off
+
+
+def test_brightening_lets_the_corners_of_a_dark_textured_view_through() -> None:
+    rng = np.random.default_rng(1)
+    tex = cv2.GaussianBlur(rng.integers(0, 255, size=(240, 320)).astype(np.float32), (0, 0), 1.2)
+    tex = (tex - tex.min()) / (tex.max() - tex.min())
+    dark = np.round(8 + 36 * tex).astype(np.uint8)  # a textured wall in poor light
+    c = SlamConfig()
+
+    def n_corners(img: np.ndarray) -> int:
+        return len(detect_corners(build_pyramid(img, 1), c.fast_threshold,
+                                  c.shi_tomasi_min_score, c.feature_cell_px, 500, 8))
+
+    assert n_corners(brighten(dark, c.exposure_target_mean, c.exposure_max_gain)) > 2 * max(
+        1, n_corners(dark))

@@ -62,6 +62,11 @@ class SlamConfig:
     max_prediction_disagreement_deg: float = 20.0  # vs an external prediction (tum_ardrone)
     lost_after_bad_frames: int = 3
     min_image_std: float = 3.0  # a flatter frame (black, blank) is rejected outright
+    # (ours, issue 11) a dark frame is brightened by a global gain (NCC patch matching does
+    # not care; the Shi-Tomasi score grows with its square) up to this mean grey level, at
+    # most by exposure_max_gain; a frame at least this bright is left as it is
+    exposure_target_mean: float = 50.0
+    exposure_max_gain: float = 3.0
 
     # --- keyframes (§5.1.1) ---
     keyframe_policy: KeyframePolicy = KeyframePolicy.ORIENTATION
@@ -109,6 +114,8 @@ class SlamConfig:
              "epipolar_depth_range must be (near, far) with near < far"),
             (self.local_ba_keyframes >= 2, "local_ba_keyframes must be >= 2"),
             (-1.0 < self.min_ncc < 1.0, "min_ncc must be in (-1, 1)"),
+            (0.0 <= self.exposure_target_mean <= 255.0, "exposure_target_mean must be in [0, 255]"),
+            (1.0 <= self.exposure_max_gain <= 16.0, "exposure_max_gain must be in [1, 16]"),
         ]
         for ok, msg in checks:
             if not ok:

@@ -140,6 +140,16 @@ def to_grey(data: np.ndarray, width: int, height: int) -> np.ndarray:
     return cv2.cvtColor(data, cv2.COLOR_RGB2GRAY)
 
 
+def brighten(grey: np.ndarray, target_mean: float, max_gain: float) -> np.ndarray:
+    """(ours) A dark frame times one gain, ``min(max_gain, target_mean / mean)`` (saturating);
+    a frame whose mean is at least ``target_mean`` is returned unchanged. Sub-sampled mean."""
+    mean = float(grey[::4, ::4].mean())
+    if mean >= target_mean or max_gain <= 1.0:
+        return grey
+    gain = max_gain if mean <= 0.0 else min(max_gain, target_mean / mean)
+    return cv2.convertScaleAbs(grey, alpha=gain)
+
+
 def build_pyramid(grey: np.ndarray, n_levels: int) -> tuple[np.ndarray, ...]:
     """Four-level image pyramid by repeated smoothing and subsampling (§3.1.1)."""
     levels = [grey]

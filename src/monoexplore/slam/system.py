@@ -27,7 +27,14 @@ from monoexplore.slam.map import SlamMap, TrackingView
 from monoexplore.slam.mapper import MappingCore, keyframe_from_frame
 from monoexplore.slam.mapping_thread import MappingThread
 from monoexplore.slam.motion import image_shift, predict_pose, rotation_from_shift
-from monoexplore.slam.pyramid import Frame, Undistorter, make_frame, small_blurry_image, to_grey
+from monoexplore.slam.pyramid import (
+    Frame,
+    Undistorter,
+    brighten,
+    make_frame,
+    small_blurry_image,
+    to_grey,
+)
 from monoexplore.slam.relocaliser import Relocaliser
 from monoexplore.slam.se3 import invert, rotation_angle
 from monoexplore.slam.state import Outcome, classify_quality, transition
@@ -149,6 +156,7 @@ class Slam:
         self._last_stamp = stamp
         if float(grey[::4, ::4].std()) < self.config.min_image_std:
             return self._rejected(stamp)
+        grey = brighten(grey, self.config.exposure_target_mean, self.config.exposure_max_gain)
         with self._mapper.tracking():
             frame = make_frame(self.undistort(grey), stamp, self.config.pyramid_levels)
             if self.state is SlamState.INITIALISING:
