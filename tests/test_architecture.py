@@ -87,3 +87,48 @@ def test_the_checker_would_catch_a_leak(tmp_path: Path) -> None:
     finally:
         fake.unlink()
     assert "monoexplore.sim.drone" in names
+
+
+def _names(path: Path) -> set[str]:
+    """Every identifier, attribute and imported name a module's AST mentions."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out: set[str] = set(_imports(path)) if path.is_relative_to(SRC) else set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            out.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            out.add(node.attr)
+        elif isinstance(node, ast.alias):
+            out.add(node.asname or node.name.rsplit(".", 1)[-1])
+    return out
+
+
+#: what only the backend registry (and the simulator itself) may name
+SIMULATOR_NAMES = {"make_sim_drone", "SimDrone", "SimConfig", "MujocoRenderer",
+                   "ProcessRenderer", "RoomScene", "TruthProbe", "ContactSurfaces"}
+
+
+def test_make_sim_drone_is_named_only_by_the_backend_registry() -> None:
+    """Issue 12: outside the simulator package itself (its definition, and the scripted EuRoC
+    recorder that flies on ground truth by design), ``make_sim_drone`` is named only by the
+    backend registry."""
+    users = sorted(str(p.relative_to(SRC)) for p in SRC.rglob("*.py")
+                   if "make_sim_drone" in p.read_text() and p.parent.name != "sim")
+    assert users == ["backends/registry.py"], users
+
+
+@pytest.mark.parametrize("pkg", ("mission", "station"))
+def test_mission_and_station_name_no_simulator_class(pkg: str) -> None:
+    offenders = []
+    for path in sorted((SRC / pkg).rglob("*.py")):
+        names = _names(path)
+        bad = (names & SIMULATOR_NAMES) | {n for n in names if n.startswith("monoexplore.sim")}
+        if bad:
+            offenders.append(f"{path.relative_to(ROOT)}: {sorted(bad)}")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_the_name_checker_would_catch_a_simulator_class(tmp_path: Path) -> None:
+    fake = tmp_path / "leak.py"
+    fake.write_text("def f(d):\n    return isinstance(d, SimDrone) or d.truth\n")
+    assert "SimDrone" in _names(fake) & SIMULATOR_NAMES

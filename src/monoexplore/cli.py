@@ -125,16 +125,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_explore(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from monoexplore.backends import parse_drone_spec
     from monoexplore.mission.config import FaultConfig, load_mission_config
     from monoexplore.mission.runner import explore
 
     cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
+    parse_drone_spec(args.drone)  # an unknown backend: one line, nothing started
     if args.blackout_at is not None:
         cfg = dataclasses.replace(cfg, faults=FaultConfig(args.blackout_at, args.blackout_s))
     out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
     report = explore(args.room, args.seed, out, strategy=args.strategy,
                      max_flight_time_s=args.max_flight_time, progress=not args.quiet,
-                     config=cfg)
+                     config=cfg, drone=args.drone)
     d = report.to_dict()
     d.pop("coverage_curve")
     _print_json(d | {"out": out})
@@ -162,7 +164,7 @@ def cmd_station(args: argparse.Namespace) -> int:
 
     mission = load_mission_config(args.config)  # before anything is started
     return run_station(args.room, args.seed, args.host, args.port, args.out, args.replay,
-                       mission_config=mission)
+                       mission_config=mission, drone=args.drone)
 
 
 def _seeds(text: str) -> list[int]:
@@ -209,6 +211,7 @@ def cmd_bench_explore(args: argparse.Namespace) -> int:
 # --- parser ------------------------------------------------------------------------------------
 
 
+DRONE_HELP = "the drone backend (default sim, the simulator in --room)"
 CONFIG_HELP = ("YAML with any part of the configuration tree, over the defaults "
                "(`monoexplore config show` prints the tree; a run folder's config.yaml works)")
 
@@ -273,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--blackout-s", type=float, default=2.0, help="blackout length (s)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
     s.set_defaults(func=cmd_explore)
 
     s = sub.add_parser("config", help="the configuration tree")
@@ -295,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--replay", default=None, metavar="RUN.MCAP",
                    help="serve a recorded flight with a time slider instead")
     s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
     s.set_defaults(func=cmd_station)
 
     s = sub.add_parser("identify", help="fit the EKF motion model to a recorded flight")

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from monoexplore.backends import open_backend
 from monoexplore.control import (
     AutoInit,
     PidController,
@@ -29,7 +30,6 @@ from monoexplore.fusion.types import PUBLIC_DIM, S
 from monoexplore.geometry.transforms import rot_z
 from monoexplore.messages import Altimeter, CmdVel, Image, Navdata
 from monoexplore.mission.config import simulator_fusion_config
-from monoexplore.sim.drone import make_sim_drone
 from monoexplore.slam import Slam, SlamState, TrackingQuality
 
 TICK_NS = 20_000_000
@@ -42,6 +42,7 @@ class Run:
     drone: object
     slam: Slam
     est: StateEstimator
+    probe: object = None  # the backend's ground truth (evaluation of the figures only)
     pid: PidController = field(default_factory=PidController)
     blind: bool = False
     last: object = None
@@ -80,7 +81,7 @@ class Run:
         for _ in range(TICK_NS // SUB_NS):
             for m in self.drone.spin(SUB_NS):
                 self._message(m)
-            tr = self.drone.truth
+            tr = self.probe
             self.truth.append((self.now, tr.position, tr.velocity, tr.rpy, tr.yaw_rate,
                                tr.T_world_cam))
 
@@ -184,19 +185,20 @@ def bench_control(
 
 
 def _bench_control(room: str, seed: int, tum_defaults: bool) -> dict:
-    drone = make_sim_drone(room, seed=seed)
+    backend = open_backend("sim", room, seed)
+    drone, truth = backend.drone, backend.truth
     fusion = simulator_fusion_config()  # the constants identified from recorded sim flights
     if tum_defaults:  # tum_ardrone's constants and 100 ms control delay
         fusion = replace(fusion, motion=MotionModelParams(), delay=DelayConfig())
-    run = Run(drone, Slam(drone.camera), StateEstimator(fusion))
-    run.p0 = drone.truth.position.copy()
+    run = Run(drone, Slam(drone.camera), StateEstimator(fusion), probe=truth)
+    run.p0 = truth.position.copy()
     run.p0[2] = 0.0
-    run.yaw0 = drone.truth.yaw
+    run.yaw0 = truth.yaw
     wall0 = time.perf_counter()
     status = autoinit(run)
     out: dict = {"room": room, "seed": seed, "autoinit": status.value}
     if status is not StepStatus.DONE:
-        return out | {"collisions": drone.truth.collisions}
+        return out | {"collisions": truth.collisions}
     st = run.est.current_state(run.now)
     home = Waypoint(*st.position, st.yaw)
     track = hold(run, home, 20.0)
@@ -233,7 +235,7 @@ def _bench_control(room: str, seed: int, tum_defaults: bool) -> dict:
     out["filter_ms_p50"] = float(np.median(all_filter))
     for k, v in run.timings.items():
         out[f"{k}_ms_p50"] = float(np.median(v))
-    out["collisions"] = drone.truth.collisions
+    out["collisions"] = truth.collisions
     out["flight_time_s"] = run.now * 1e-9
     out["wall_time_s"] = time.perf_counter() - wall0
     out["events"] = dict(Counter(e.name for e in run.events))

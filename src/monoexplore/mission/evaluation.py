@@ -87,24 +87,19 @@ class TruthLog:
 def collision_events(room: Room, truth: TruthLog, takeoff_ns: int | None
                      ) -> tuple[Collision, ...]:
     """Every counted contact of the run: flight time since take-off, true position (map frame),
-    the room element touched (MuJoCo solid at the recorded pose, see ``ContactSurfaces``) and
-    the mission state at that moment."""
-    records = tuple(getattr(truth.probe, "collision_records", ()))
-    if not records:
-        return ()
-    from monoexplore.sim.truth import ContactSurfaces, attribute_contact
-
-    surfaces = ContactSurfaces(room)
+    the room element touched (the probe's ``attributed_contacts``: the simulator's solid at
+    the recorded pose) and the mission state at that moment."""
+    attributed = getattr(truth.probe, "attributed_contacts", None)
+    pairs = attributed(room) if callable(attributed) else []  # the backend knows its world
     t0 = takeoff_ns if takeoff_ns is not None else 0
     return tuple(
         Collision(
             t_s=max(0.0, (r.event.stamp_ns - t0) * 1e-9),
             position=truth.to_map(r.position),
-            surface=Surface.parse("surface", attribute_contact(
-                surfaces.touching(r.position, r.yaw), r.event.surface)),
+            surface=Surface.parse("surface", touched),
             mission_state=truth.state_at(r.event.stamp_ns),
             impact_speed_mps=float(r.event.impact_speed_mps), crash=bool(r.event.crash))
-        for r in records)  # fmt: skip
+        for r, touched in pairs)  # fmt: skip
 
 
 def visited_grid(occ: OccupancyGrid, visited_mask: np.ndarray) -> OccupancyGrid:

@@ -21,6 +21,7 @@ import yaml
 from monoexplore.bus import Bus, McapRecorder
 from monoexplore.control import PidController
 from monoexplore.drone.interface import Drone
+from monoexplore.errors import ConfigError
 from monoexplore.eval import Outcome, RunReport, write_report
 from monoexplore.eval.report import atomic_write
 from monoexplore.explore import Planner
@@ -201,16 +202,18 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
 
 def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynamic",
             max_flight_time_s: float | None = None, progress: bool = True,
-            config: MissionConfig | None = None) -> RunReport:
+            config: MissionConfig | None = None, drone: str = "sim") -> RunReport:
     """Fly one mission and write report.json, map.png, coverage.png and run.mcap in out_dir.
 
     ``room``: a built-in name, a YAML path or a ``Room`` (a malformed file raises ``RoomError``
     naming the field, before take-off). On SIGINT/SIGTERM the drone lands and the report says
     ``aborted``; the function then raises ``KeyboardInterrupt`` (after every file is written).
     The run is scored after the simulator is closed, so ``peak_rss_mb`` includes its workers.
+    ``drone``: the backend (``monoexplore.backends``); the mission gets only its ``Drone``,
+    the evaluation its ground truth.
     """
+    from monoexplore.backends import open_backend
     from monoexplore.mission.evaluation import peak_rss_mb
-    from monoexplore.sim.drone import SimConfig, make_sim_drone
     from monoexplore.world import load_room
     from monoexplore.world.room import Room
 
@@ -218,10 +221,14 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     room_obj = room if isinstance(room, Room) else load_room(room)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    # frames rendered in a worker process, pipelined with the loop (same images as in-process)
-    drone = make_sim_drone(room_obj, seed=seed, config=SimConfig(render_worker=True))
-    mission = Mission(drone, cfg)
-    truth = TruthLog(drone.truth)
+    # sim: frames rendered in a worker process, pipelined with the loop (same images)
+    backend = open_backend(drone, room_obj, seed, render_worker=True)
+    if backend.truth is None:
+        backend.close()
+        raise ConfigError(f"--drone {drone}: explore scores a run against the simulator's "
+                          "ground truth; fly hardware from the station")
+    mission = Mission(backend.drone, cfg)
+    truth = TruthLog(backend.truth)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None
     record: RunRecord | None = None
@@ -240,7 +247,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     try:
         with _stop_on_signals() as stop, McapRecorder(out / "run.mcap", mission.bus, cfg.recorder,
                                                       metadata=meta) as rec:
-            info = yaml.safe_dump(drone.camera.to_camera_info(), sort_keys=False)
+            info = yaml.safe_dump(backend.drone.camera.to_camera_info(), sort_keys=False)
             rec.add_attachment("camera_info.yaml", info.encode(), "application/yaml", 0)
             try:
                 fly(mission, stop, truth, progress, wall0)
@@ -259,7 +266,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                 record = _record(mission, room_obj.name, seed, strategy, wall)
     finally:
         mission.close()
-        drone.close()
+        backend.close()
     if error is not None:
         if record is not None:
             with contextlib.suppress(Exception):

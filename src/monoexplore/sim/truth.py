@@ -168,6 +168,16 @@ class TruthProbe:
         """:attr:`collision_events` with the true hull pose at each (same order)."""
         return tuple(self._rec.records)
 
+    def attributed_contacts(self, room: Room) -> list[tuple[CollisionRecord, dict[str, object]]]:
+        """Each collision record with the room element it touched (:func:`attribute_contact`
+        on :class:`ContactSurfaces` at the recorded pose); evaluation only."""
+        records = self.collision_records
+        if not records:
+            return []
+        surfaces = ContactSurfaces(room)
+        return [(r, attribute_contact(surfaces.touching(r.position, r.yaw), r.event.surface))
+                for r in records]
+
     @property
     def min_clearance_m(self) -> float | None:
         """Smallest sampled (50 Hz, in flight) distance hull centre -> wall/obstacle; None

@@ -44,8 +44,8 @@ class LiveSession:
 
     def __init__(self, room: object, seed: int, out_dir: str | Path,
                  config: StationConfig | None = None,
-                 mission_config: MissionConfig | None = None) -> None:
-        from monoexplore.sim.drone import make_sim_drone
+                 mission_config: MissionConfig | None = None, drone: str = "sim") -> None:
+        from monoexplore.backends import parse_drone_spec
         from monoexplore.world import load_room
         from monoexplore.world.room import Room
 
@@ -58,7 +58,8 @@ class LiveSession:
         self._config_yaml = mission_config_yaml(self.mcfg)
         atomic_write(self.out / "config.yaml", self._config_yaml)  # like an explore run
         self.seed = seed
-        self._make_drone = make_sim_drone
+        parse_drone_spec(drone)  # an unknown backend is refused before anything starts
+        self.drone_spec = drone
         self._meta = {"room": self.room.name, "seed": str(seed), "strategy":
                       self.mcfg.explore.strategy.value, "station": "live",
                       "config_yaml": self._config_yaml}
@@ -100,7 +101,10 @@ class LiveSession:
                                    f"{self.failure or 'timeout'}")
 
     def _build(self) -> None:
-        self.drone = self._make_drone(self.room, seed=self.seed)
+        from monoexplore.backends import open_backend
+
+        self.backend = open_backend(self.drone_spec, self.room, self.seed)
+        self.drone = self.backend.drone
         self.mission = Mission(self.drone, self.mcfg, auto_start=False)
         self.bus = self.mission.bus
         self.tap = StationTap(self.bus, self.cfg)

@@ -1,0 +1,134 @@
+"""The backend registry: a drone by name, with its declared capabilities and (simulator only)
+the evaluation-only ground truth kept apart from the ``Drone`` the mission receives."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+from monoexplore.clock import Clock
+from monoexplore.drone.interface import Drone, SensorMessage
+from monoexplore.errors import ConfigError
+from monoexplore.geometry.camera import CameraModel
+from monoexplore.messages import CmdVel
+
+
+@dataclass(frozen=True, slots=True)
+class DroneCapabilities:
+    """What a backend says about itself (rates in Hz, times in seconds, ranges in metres)."""
+
+    name: str
+    camera_rate_hz: float
+    camera_latency_s: float
+    navdata_rate_hz: float
+    navdata_has_velocity: bool
+    altimeter_rate_hz: float
+    altimeter_max_range_m: float
+    control_delay_s: float
+    simulated: bool
+
+    def __post_init__(self) -> None:
+        for f in ("camera_rate_hz", "navdata_rate_hz", "altimeter_rate_hz",
+                  "altimeter_max_range_m"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"capabilities.{f} must be a positive number, got {v}")
+        for f in ("camera_latency_s", "control_delay_s"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"capabilities.{f} must be >= 0, got {v}")
+
+
+class DroneHandle:
+    """Exactly the ``Drone`` protocol (plus ``close``), forwarded to a backend's drone. The
+    mission gets this, never the backend object, so a node cannot reach anything else the
+    backend has (the simulator's ground truth, its renderer, its physics)."""
+
+    __slots__ = ("__target",)
+
+    def __init__(self, target: Drone) -> None:
+        self.__target = target
+
+    @property
+    def clock(self) -> Clock:
+        return self.__target.clock
+
+    @property
+    def camera(self) -> CameraModel:
+        return self.__target.camera
+
+    def takeoff(self) -> None:
+        self.__target.takeoff()
+
+    def land(self) -> None:
+        self.__target.land()
+
+    def emergency(self) -> None:
+        self.__target.emergency()
+
+    def send(self, cmd: CmdVel) -> None:
+        self.__target.send(cmd)
+
+    def spin(self, duration_ns: int) -> list[SensorMessage]:
+        return self.__target.spin(duration_ns)
+
+    def close(self) -> None:
+        close = getattr(self.__target, "close", None)
+        if callable(close):
+            close()
+
+
+@dataclass(frozen=True)
+class Backend:
+    """``drone``: what the mission flies; ``truth``: the evaluation's ground-truth probe
+    (``None`` for hardware; hand it to evaluation only); ``capabilities``: declared."""
+
+    drone: DroneHandle
+    truth: Any | None
+    capabilities: DroneCapabilities
+
+    def close(self) -> None:
+        self.drone.close()
+
+
+def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, Any]) -> Backend:
+    from monoexplore.sim.drone import SimConfig, make_sim_drone
+
+    if host is not None:
+        raise ConfigError(f"--drone sim takes no host (got 'sim:{host}')")
+    cfg = options.get("sim_config") or SimConfig(
+        render_worker=bool(options.get("render_worker", False)))
+    sim = make_sim_drone(room, seed=seed, config=cfg)  # type: ignore[arg-type]
+    s = cfg.sensors
+    caps = DroneCapabilities(
+        name="sim", camera_rate_hz=s.camera_rate_hz, camera_latency_s=s.camera_latency_s,
+        navdata_rate_hz=s.navdata_rate_hz, navdata_has_velocity=True,
+        altimeter_rate_hz=s.altimeter_rate_hz, altimeter_max_range_m=s.altimeter_max_range_m,
+        control_delay_s=0.0, simulated=True)
+    return Backend(DroneHandle(sim), sim.truth, caps)
+
+
+Opener = Callable[[str | None, object, int, Mapping[str, Any]], Backend]
+#: backend name -> opener; hardware backends (issue 15) register here
+BACKENDS: Mapping[str, Opener] = MappingProxyType({"sim": _open_sim})
+
+
+def parse_drone_spec(spec: str) -> tuple[str, str | None]:
+    """``"name"`` or ``"name:HOST"`` -> (name, host); an unknown name is a ConfigError."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigError(f"--drone needs a backend name ({', '.join(BACKENDS)}), got {spec!r}")
+    name, _, host = spec.strip().partition(":")
+    if name not in BACKENDS:
+        raise ConfigError(f"--drone {spec!r}: unknown backend {name!r} "
+                          f"(known: {', '.join(sorted(BACKENDS))})")
+    return name, (host or None)
+
+
+def open_backend(spec: str, room: object, seed: int, **options: Any) -> Backend:
+    """Open the backend ``spec`` (``sim`` | ``name:HOST``) for ``room`` (the simulator's world;
+    ignored by hardware) and ``seed``. Options: ``render_worker`` (sim), ``sim_config``."""
+    name, host = parse_drone_spec(spec)
+    return BACKENDS[name](host, room, int(seed), options)

@@ -1,0 +1,82 @@
+"""The drone seam (issue 12): backends by name, the mission gets only the ``Drone`` protocol,
+the simulator's ground truth goes to evaluation alone, capabilities are declared."""
+
+from __future__ import annotations
+
+import pytest
+
+from monoexplore.backends import Backend, DroneCapabilities, DroneHandle, open_backend
+from monoexplore.backends.registry import parse_drone_spec
+from monoexplore.drone import Drone
+from monoexplore.errors import ConfigError
+from monoexplore.messages import CmdVel, Navdata
+from monoexplore.mission.runner import Mission
+
+
+@pytest.fixture(scope="module")
+def sim() -> Backend:
+    backend = open_backend("sim", "airlab", 3)
+    yield backend
+    backend.close()
+
+
+def test_the_mission_receives_a_drone_that_cannot_reach_the_truth(sim) -> None:
+    assert isinstance(sim.drone, DroneHandle) and isinstance(sim.drone, Drone)
+    assert not hasattr(sim.drone, "truth")
+    assert not hasattr(sim.drone, "_scene") and not hasattr(sim.drone, "__dict__")
+    with pytest.raises(AttributeError):
+        sim.drone.truth  # noqa: B018
+    with pytest.raises(AttributeError):
+        sim.drone.anything = 1  # slots: nothing can be hung on it either
+    mission = Mission(sim.drone, __import__("monoexplore.mission.config").mission.config
+                      .MissionConfig())
+    try:
+        assert mission.drone is sim.drone
+        for node in vars(mission).values():
+            assert not hasattr(node, "truth") or node is None, node
+    finally:
+        mission.close()
+
+
+def test_the_handle_forwards_the_protocol_and_the_truth_sees_its_effect(sim) -> None:
+    t0 = sim.drone.clock.now_ns()
+    msgs = sim.drone.spin(100_000_000)
+    assert sim.drone.clock.now_ns() == t0 + 100_000_000
+    assert any(isinstance(m, Navdata) for m in msgs)
+    z0 = float(sim.truth.position[2])
+    sim.drone.takeoff()
+    for _ in range(40):
+        sim.drone.spin(100_000_000)
+    sim.drone.send(CmdVel())
+    assert float(sim.truth.position[2]) > z0 + 0.5  # it flew: the truth is the same drone's
+
+
+def test_capabilities_are_declared_from_the_simulated_sensors(sim) -> None:
+    c = sim.capabilities
+    assert isinstance(c, DroneCapabilities) and c.name == "sim" and c.simulated
+    assert (c.camera_rate_hz, c.navdata_rate_hz, c.altimeter_rate_hz) == (30.0, 200.0, 25.0)
+    assert c.camera_latency_s == pytest.approx(0.1) and c.navdata_has_velocity
+    with pytest.raises(ConfigError, match="camera_rate_hz"):
+        DroneCapabilities("x", 0.0, 0.1, 200.0, True, 25.0, 6.0, 0.0, False)
+
+
+@pytest.mark.parametrize(("spec", "why"), [
+    ("tello", "unknown backend 'tello'"), ("", "needs a backend name"),
+    ("sim:192.168.1.1", "takes no host")])
+def test_a_bad_backend_name_is_one_clear_error(spec: str, why: str) -> None:
+    with pytest.raises(ConfigError, match=why):
+        open_backend(spec, "airlab", 1)
+
+
+def test_a_spec_splits_into_name_and_host() -> None:
+    assert parse_drone_spec("sim") == ("sim", None)
+
+
+def test_explore_refuses_an_unknown_backend_before_take_off(tmp_path, capsys) -> None:
+    from monoexplore.cli import main
+
+    out = tmp_path / "run"
+    assert main(["explore", "--drone", "tello", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown backend 'tello'" in err and "Traceback" not in err
+    assert not out.exists()
