@@ -1,5 +1,5 @@
 """Kill tests of the mission: SIGINT in flight lands and leaves an ``aborted`` report and a
-complete recording; a 2 s camera blackout in flight is survived (recovery or a safe landing)."""
+complete recording; a 2 s camera blackout in flight is survived (the thesis's recovery)."""
 
 from __future__ import annotations
 
@@ -50,11 +50,19 @@ def test_sigint_in_flight_lands_and_finalises(tmp_path):
 
 
 def test_camera_blackout_of_2s_is_survived(tmp_path):
+    """Airlab's start view is textured: after 2 s of black frames the emergency recovery
+    relocalises in the kept map and the mission flies on to its time limit (measured: one
+    loss, one recovery, coverage 0.21 at 24 s). Landing ``lost`` here would be a regression."""
     cfg = MissionConfig(faults=FaultConfig(blackout_start_s=14.0, blackout_duration_s=2.0))
     report = explore("airlab", 1, Path(tmp_path), max_flight_time_s=24.0, progress=False,
                      config=cfg)
     assert report.collisions == 0
     assert report.tracking_losses >= 1  # the blackout was noticed
-    assert report.outcome.value in ("time_limit", "lost")  # recovered, or landed safely
-    if report.outcome.value == "time_limit":
-        assert report.recoveries >= 1
+    assert report.outcome.value == "time_limit" and report.stop_reason == "time_limit"
+    assert report.recoveries >= 1
+    steps = [rm.msg.detail for rm in read_recording(Path(tmp_path) / "run.mcap",
+                                                    ["/mission/state"])]
+    lost = next(i for i, s in enumerate(steps) if s["event"] == "tracking_lost")
+    assert [s["to"] for s in steps[lost:lost + 3]] == [
+        "ptam_tracking_lost", "ptam_tracking_recovering", "hovering"]
+    assert not any(s["to"] == "reinitialising" for s in steps)  # no new map was needed

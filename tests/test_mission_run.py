@@ -44,7 +44,9 @@ def test_short_mission_flies_safely_and_writes_every_file(run):
     assert report.outcome.value == "time_limit"
     assert report.collisions == 0 and report.min_clearance_m >= 0.3
     assert FLIGHT_S <= report.flight_time_s <= FLIGHT_S + 10.0
-    assert 0.0 < report.coverage <= 1.0 and report.keyframes >= 2
+    # 16 s is autoInit (~11 s) and a few seconds of exploring from a textured start view:
+    # measured 0.26 of the room proven free (airlab seed 1, commit 42c7db6)
+    assert 0.15 <= report.coverage <= 1.0 and report.keyframes >= 2
     assert report.ate_rmse_m is not None and report.ate_rmse_m < 0.5
     assert report.coverage_curve[-1][0] == pytest.approx(report.flight_time_s)
 
