@@ -70,3 +70,34 @@ def test_a_mission_exits_without_a_shutdown_traceback(tmp_path) -> None:
     assert done.returncode == 0, done.stderr[-2000:]
     assert (out / "report.json").stat().st_size > 0
     assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
+
+
+def test_bench_control_flies_the_gains_of_its_config_file(tmp_path, monkeypatch, capsys) -> None:
+    """Issue 12: ``bench control --config FILE`` honours a changed gain (and autoInit and
+    SLAM parameters): the benchmark's controller is built from the file."""
+    import monoexplore.bench.control as bc
+    from monoexplore.control import StepStatus
+
+    seen = {}
+
+    def stop_at_autoinit(run, max_s=90.0, cfg=None):
+        seen["pid"], seen["autoinit"], seen["slam"] = run.pid.gains, cfg, run.slam.config
+        return StepStatus.FAILED  # no flight needed: the wiring is what is tested
+
+    monkeypatch.setattr(bc, "autoinit", stop_at_autoinit)
+    f = tmp_path / "gains.yaml"
+    f.write_text("control:\n  pid:\n    kp_rp: 0.77\n  autoinit:\n    retry_turn_rad: 0.0\n"
+                 "slam:\n  fast_threshold: 11\n")
+    assert main(["bench", "control", "--config", str(f), "--json", str(tmp_path / "c.json")]) == 0
+    assert seen["pid"].kp_rp == 0.77 and seen["autoinit"].retry_turn_rad == 0.0
+    assert seen["slam"].fast_threshold == 11
+    assert main(["bench", "control"]) == 0  # and without a file, the mission defaults
+    assert seen["pid"].kp_rp != 0.77
+
+
+def test_bench_control_refuses_a_bad_config_file(tmp_path, capsys) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text("control:\n  pid:\n    kp_nope: 1.0\n")
+    assert main(["bench", "control", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "control.pid.kp_nope" in err and "Traceback" not in err

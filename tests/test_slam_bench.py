@@ -70,6 +70,33 @@ def test_bench_rejects_a_dataset_of_another_room(dataset, tmp_path) -> None:
                    dataset_dir=str(root))
 
 
+def test_an_existing_dataset_decides_its_room_and_trajectory(dataset, tmp_path) -> None:
+    """Issue 12: ``bench slam --dataset DIR`` needed ``--trajectory`` (and ``--room``) to
+    repeat what the dataset already says; now they are read from it."""
+    root, _ = dataset
+    res = bench_slam(None, None, str(tmp_path / "slam.json"), dataset_dir=str(root),
+                     inline_mapper=True, realtime=False)
+    assert (res["room"], res["trajectory"]) == ("box", "arc")
+    with pytest.raises(DatasetError, match="trajectory 'arc', not 'survey'"):
+        bench_slam(None, "survey", str(tmp_path / "y.json"), dataset_dir=str(root))
+
+
+def test_bench_slam_benchmarks_the_slam_part_of_a_config_file(dataset, tmp_path) -> None:
+    from monoexplore.cli import main
+
+    root, _ = dataset
+    f = tmp_path / "run.yaml"
+    f.write_text("slam:\n  fast_threshold: 13\n  keyframe_policy: ptam\n")
+    out = tmp_path / "slam.json"
+    assert main(["bench", "slam", "--dataset", str(root), "--inline-mapper", "--config", str(f),
+                 "--json", str(out)]) == 0
+    saved = json.loads(out.read_text())
+    assert saved["config"]["fast_threshold"] == 13 and saved["keyframe_policy"] == "ptam"
+    assert main(["bench", "slam", "--dataset", str(root), "--inline-mapper", "--config", str(f),
+                 "--keyframe-policy", "orientation", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["keyframe_policy"] == "orientation"  # the flag wins
+
+
 def test_rotation_alignment_recovers_a_frame_rotation() -> None:
     rng = np.random.default_rng(0)
     Q = so3_exp(np.array([0.3, -1.0, 2.0]))

@@ -88,7 +88,9 @@ def cmd_bench_planner(args: argparse.Namespace) -> int:
 
 def cmd_bench_slam(args: argparse.Namespace) -> int:
     from monoexplore.bench.slam import bench_slam
+    from monoexplore.mission.config import load_mission_config
 
+    slam = load_mission_config(args.config).slam  # the mission tree's slam part
     result = bench_slam(
         args.room,
         args.trajectory,
@@ -96,6 +98,7 @@ def cmd_bench_slam(args: argparse.Namespace) -> int:
         keyframe_policy=args.keyframe_policy,
         dataset_dir=args.dataset,
         inline_mapper=args.inline_mapper,
+        config=slam,
     )
     _print_json(result)
     return 0
@@ -103,8 +106,10 @@ def cmd_bench_slam(args: argparse.Namespace) -> int:
 
 def cmd_bench_control(args: argparse.Namespace) -> int:
     from monoexplore.bench.control import bench_control
+    from monoexplore.mission.config import load_mission_config
 
-    _print_json(bench_control(args.room, args.seed, args.tum_defaults, args.json))
+    cfg = load_mission_config(args.config)  # a bad file: one line, nothing flown
+    _print_json(bench_control(args.room, args.seed, args.tum_defaults, args.json, cfg))
     return 0
 
 
@@ -325,15 +330,21 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=1)
     b.add_argument("--tum-defaults", action="store_true", help="tum_ardrone's motion constants")
     b.add_argument("--json", default=None)
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_control)
 
     b = bsub.add_parser("slam", help="SLAM accuracy and speed on a recorded trajectory")
-    b.add_argument("--room", default="airlab", help=room_help)
-    b.add_argument("--trajectory", default="survey", choices=["survey", "rotation", "init"])
-    b.add_argument("--keyframe-policy", default="orientation", choices=["orientation", "ptam"])
+    b.add_argument("--room", default=None,
+                   help=room_help + " (default airlab; a --dataset decides its own)")
+    b.add_argument("--trajectory", default=None, choices=["survey", "rotation", "init"],
+                   help="default survey; a --dataset decides its own")
+    b.add_argument("--keyframe-policy", default=None, choices=["orientation", "ptam"],
+                   help="override the config's slam.keyframe_policy (default orientation)")
     b.add_argument("--dataset", default=None, help="reuse a recorded dataset folder")
     b.add_argument("--inline-mapper", action="store_true", help="run the mapper inline")
     b.add_argument("--json", required=True)
+    b.add_argument("--config", default=None, metavar="FILE",
+                   help=CONFIG_HELP + "; its slam part is benchmarked")
     b.set_defaults(func=cmd_bench_slam)
 
     b = bsub.add_parser("explore", help="missions over rooms x strategies x seeds")

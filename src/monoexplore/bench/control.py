@@ -22,14 +22,14 @@ from monoexplore.control import (
     Waypoint,
 )
 from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
-from monoexplore.control.config import TargetConfig
+from monoexplore.control.config import AutoInitConfig, TargetConfig
 from monoexplore.eval.trajectory import umeyama
 from monoexplore.fusion import SlamObservation, StateEstimator
 from monoexplore.fusion.config import DelayConfig, MotionModelParams
 from monoexplore.fusion.types import PUBLIC_DIM, S
 from monoexplore.geometry.transforms import rot_z
 from monoexplore.messages import Altimeter, CmdVel, Image, Navdata
-from monoexplore.mission.config import simulator_fusion_config
+from monoexplore.mission.config import MissionConfig
 from monoexplore.slam import Slam, SlamState, TrackingQuality
 
 TICK_NS = 20_000_000
@@ -124,8 +124,8 @@ class Run:
         return self.pid.update(self.state(), self.now)
 
 
-def autoinit(run: Run, max_s: float = 90.0) -> StepStatus:
-    step = AutoInit()
+def autoinit(run: Run, max_s: float = 90.0, cfg: AutoInitConfig | None = None) -> StepStatus:
+    step = AutoInit(cfg)
     for _ in range(int(max_s * 1e9 / TICK_NS)):
         out = step.update(run.now, run.state(), run.status())
         cmd = CmdVel()
@@ -174,28 +174,32 @@ def true_scale(run: Run) -> float:
 
 
 def bench_control(
-    room: str = "airlab", seed: int = 1, tum_defaults: bool = False, json_path: str | None = None
+    room: str = "airlab", seed: int = 1, tum_defaults: bool = False, json_path: str | None = None,
+    config: MissionConfig | None = None,
 ) -> dict:
-    """Run the benchmark and return (and, with ``json_path``, write) its figures."""
-    out = _bench_control(room, seed, tum_defaults)
+    """Run the benchmark and return (and, with ``json_path``, write) its figures. ``config``
+    (``--config FILE`` over the mission defaults): its ``slam``, ``fusion``, ``control.pid``
+    and ``control.autoinit`` fly the benchmark, as they fly a mission."""
+    out = _bench_control(room, seed, tum_defaults, config or MissionConfig())
     if json_path:
         with open(json_path, "w") as f:
             json.dump(out, f, indent=1)
     return out
 
 
-def _bench_control(room: str, seed: int, tum_defaults: bool) -> dict:
+def _bench_control(room: str, seed: int, tum_defaults: bool, cfg: MissionConfig) -> dict:
     backend = open_backend("sim", room, seed)
     drone, truth = backend.drone, backend.truth
-    fusion = simulator_fusion_config()  # the constants identified from recorded sim flights
+    fusion = cfg.fusion  # by default the constants identified from recorded sim flights
     if tum_defaults:  # tum_ardrone's constants and 100 ms control delay
         fusion = replace(fusion, motion=MotionModelParams(), delay=DelayConfig())
-    run = Run(drone, Slam(drone.camera), StateEstimator(fusion), probe=truth)
+    run = Run(drone, Slam(drone.camera, cfg.slam), StateEstimator(fusion),
+              pid=PidController(cfg.control.pid), probe=truth)
     run.p0 = truth.position.copy()
     run.p0[2] = 0.0
     run.yaw0 = truth.yaw
     wall0 = time.perf_counter()
-    status = autoinit(run)
+    status = autoinit(run, cfg=cfg.control.autoinit)
     out: dict = {"room": room, "seed": seed, "autoinit": status.value}
     if status is not StepStatus.DONE:
         return out | {"collisions": truth.collisions}

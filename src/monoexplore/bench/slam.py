@@ -212,8 +212,14 @@ def _room_name(room: str) -> str:
         return room
 
 
-def _dataset(room: str, trajectory: str, dataset_dir: str | None, json_path: Path) -> EurocDataset:
-    name = _room_name(room)
+def _dataset(room: str | None, trajectory: str | None, dataset_dir: str | None,
+             json_path: Path) -> EurocDataset:
+    """The dataset to benchmark. An existing dataset decides its own room and trajectory (a
+    ``room``/``trajectory`` that is given must match it); otherwise one is recorded (room
+    ``airlab`` and trajectory ``survey`` unless given)."""
+    if dataset_dir is None or not (Path(dataset_dir) / "mav0").is_dir():
+        room, trajectory = room or "airlab", trajectory or "survey"
+    name = _room_name(room) if room is not None else None
     folder = Path(dataset_dir) if dataset_dir else json_path.parent / f"dataset_{name}_{trajectory}"
     if not (folder / "mav0").is_dir():
         if folder.exists() and any(folder.iterdir()):  # never record into the user's files
@@ -225,16 +231,16 @@ def _dataset(room: str, trajectory: str, dataset_dir: str | None, json_path: Pat
     ds = EurocDataset(folder)
     for key, want in (("room", name), ("trajectory", trajectory)):
         got = ds.info.get(key)
-        if got is not None and got != want:
+        if want is not None and got is not None and got != want:
             raise DatasetError(f"{folder}: dataset is {key} '{got}', not '{want}'")
     return ds
 
 
 def bench_slam(
-    room: str,
-    trajectory: str,
+    room: str | None,
+    trajectory: str | None,
     json_path: str,
-    keyframe_policy: str = "orientation",
+    keyframe_policy: str | None = None,
     dataset_dir: str | None = None,
     inline_mapper: bool = False,
     realtime: bool = True,
@@ -243,19 +249,23 @@ def bench_slam(
     """Run the benchmark and write ``json_path`` plus ``<stem>_est.tum`` / ``<stem>_true.tum``
     (estimated poses in the SLAM frame, true camera poses in the world frame) beside it; if
     the SLAM had to start new maps, each further map's poses go to ``<stem>_est_map<id>.tum``
-    (its own frame and scale)."""
+    (its own frame and scale). ``keyframe_policy`` (if given) overrides ``config``'s."""
+    base = config or SlamConfig()
     try:
-        policy = KeyframePolicy(keyframe_policy)
+        policy = base.keyframe_policy if keyframe_policy is None else KeyframePolicy(
+            keyframe_policy)
     except ValueError as exc:
         raise ConfigError(f"keyframe policy '{keyframe_policy}' is not one of "
                           f"{', '.join(p.value for p in KeyframePolicy)}") from exc
     out = Path(json_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     ds = _dataset(room, trajectory, dataset_dir, out)
-    cfg = replace(config or SlamConfig(), keyframe_policy=policy)
+    cfg = replace(base, keyframe_policy=policy)
     with _single_threaded_blas():
         run = run_slam(ds, cfg, inline_mapper=inline_mapper, realtime=realtime)
     T_true = true_camera_poses(ds, run.stamps_ns)
+    room = ds.info.get("room", room)
+    trajectory = ds.info.get("trajectory", trajectory)
     result = {"room": room, "trajectory": trajectory, "keyframe_policy": policy.value,
               "inline_mapper": inline_mapper, "realtime": realtime, "dataset": str(ds.root)}
     result.update(evaluate(run, T_true))
