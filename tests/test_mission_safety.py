@@ -64,6 +64,24 @@ def test_a_map_reset_is_followed_by_scale_recovery_not_by_unscaled_flight(reset_
     assert report.collisions == 0 and report.outcome.value == "time_limit"
 
 
+def test_replay_of_a_run_with_a_map_reset_makes_the_same_decisions(reset_run):
+    """Issue 12: ``replay`` dropped ``slam_map_reset`` and so could not reproduce a run with
+    a map reset; this run has one, and decisions on both maps."""
+    from monoexplore.mission.replay import replay_run
+
+    out, _ = reset_run
+    names = _event_names(out)
+    assert "slam_map_reset" in names
+    result = replay_run(out / "run.mcap")
+    assert result["decisions_recorded"] >= 3
+    assert result["same_decisions"], result["mismatches"]
+    reset_ns = next(rm.log_time_ns for rm in read_recording(out / "run.mcap", ["/events"])
+                    if rm.msg.name == "slam_map_reset")
+    after = [rm for rm in read_recording(out / "run.mcap", ["/mission/state"])
+             if rm.log_time_ns > reset_ns and rm.msg.detail["event"] == "task_received"]
+    assert after  # the replay covered decisions made on the new map
+
+
 @pytest.fixture(scope="module")
 def plain_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("plain")
