@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController
 from monoexplore.fusion.types import EstimatorMode, FilterState, S, TrackingQuality
-from monoexplore.messages import Event, FlightState, Header, Image, Navdata
+from monoexplore.messages import CmdVel, Event, FlightState, Header, Image, Navdata
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.nodes import ControlNode
 from monoexplore.mission.scale_recovery import (
@@ -31,9 +32,9 @@ MS = 1_000_000
 
 
 def fstate(t_ns: int = 0, z: float = 1.2, scale: float | None = 1.0,
-           std: float | None = 0.02) -> FilterState:
+           std: float | None = 0.02, xy: tuple[float, float] = (0.5, -0.3)) -> FilterState:
     x = np.zeros(10)
-    x[:3] = (0.5, -0.3, z)
+    x[:3] = (*xy, z)
     return FilterState(t_ns, x, np.eye(10), EstimatorMode.VISUAL, TrackingQuality.GOOD, scale,
                        1.0, std, 0.0, z)
 
@@ -105,9 +106,11 @@ class _Fusion:
 
     def __init__(self) -> None:
         self.std: float | None = 0.02
+        self.xy = (0.5, -0.3)
 
     def predicted(self, now_ns: int) -> FilterState:
-        return fstate(now_ns, scale=None if self.std is None else 1.0, std=self.std)
+        return fstate(now_ns, scale=None if self.std is None else 1.0, std=self.std,
+                      xy=self.xy)
 
     current = predicted
 
@@ -228,6 +231,56 @@ def test_a_new_map_that_never_initialises_lands_after_turning_to_other_views() -
     # it turned between attempts (a plain wall fails every time), each time a quarter turn
     # from where it faced (this filter's heading never moves, so always to +90 degrees)
     assert yaws == {0.0, round(math.pi / 2, 2)}
+
+
+def test_a_rescale_jump_during_scale_recovery_is_not_chased_by_the_controller() -> None:
+    """gen-1011 (test room, crashed at 2.5 m/s): a rescale of a map with scale rel. std 0.5
+    moved the fused position by 17 m during the scale recovery and the PID flew full tilt
+    back to its hold point, into a wall. While the scale is not trusted, x, y are held by the
+    drone's own hover: no horizontal command whatever the filter says."""
+    clock, bus, comm, fusion, _states = _comm()
+    cmds: list[CmdVel] = []
+    bus.subscribe("/cmd_vel", cmds.append)
+    # this harness sends navdata at 50 Hz, below its liveness minimum (the control node
+    # would hover on stale input whatever the fix): count it as live
+    comm.control.live = SimpleNamespace(check=lambda _t: SimpleNamespace(ok=True))
+    fusion.std = 0.5  # aligned, scale far from converged
+    t = _run(clock, bus, comm, 1.0, before=lambda _t: comm.control.tick(_t) and None)
+    assert comm.sm.state is MissionState.SCALE_RECOVERY
+    fusion.xy = (1.0, -17.2)  # the rescale's jump
+
+    def tick(t_ns: int) -> None:
+        comm.control.tick(t_ns)
+
+    _run(clock, bus, comm, 2.0, t, before=tick)
+    moving = [c for c in cmds[-100:] if abs(c.linear_x) > 1e-9 or abs(c.linear_y) > 1e-9]
+    assert len(cmds) >= 100 and not moving
+    target = comm.control.pid.target  # the hold point is 17 m from the jumped fused pose:
+    assert target is not None and math.hypot(target.x - 1.0, target.y + 17.2) > 10.0
+    raw = comm.control.pid.update(fusion.predicted(t), t)  # what a PID alone would command
+    assert math.hypot(raw.linear_x, raw.linear_y) > 0.5
+
+
+def test_the_control_node_holds_x_y_by_hover_only_when_asked() -> None:
+    from monoexplore.control import Waypoint
+
+    clock, bus, comm, _fusion, _states = _comm()
+    far = Waypoint(10.0, 0.0, 1.2, 0.0)
+
+    def tick(t_ns: int) -> CmdVel:
+        clock.set_ns(t_ns)
+        bus.publish("/drone/navdata", Navdata(Header(0, t_ns, "base_link"), 0, 0, 0, 0, 0, 0,
+                                              1.2, 90.0, FlightState.HOVERING))
+        return comm.control.tick(t_ns)
+
+    comm.control.hold(far, 0)
+    cmd = tick(20 * MS)
+    assert cmd.linear_x != 0.0 or cmd.linear_y != 0.0  # the PID flies to it
+    comm.control.hold(far, 0, hover_xy=True)
+    cmd = tick(40 * MS)
+    assert (cmd.linear_x, cmd.linear_y) == (0.0, 0.0)
+    comm.control.hold(far, 0)  # and a later plain hold flies again
+    assert tick(60 * MS).linear_x != 0.0
 
 
 def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight() -> None:

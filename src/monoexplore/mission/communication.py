@@ -353,8 +353,9 @@ class CommunicationNode:
                 self.bus.publish("/events", event(self.bus, SLAM_RESET))
             elif isinstance(a, SendCommand):
                 self.control.send(a.cmd)
-            elif isinstance(a, HoldPosition):
-                self.control.hold(a.target, now_ns)
+            elif isinstance(a, HoldPosition):  # on a map without a trusted scale yet,
+                # the drone's own hover holds x, y (a rescale can move the fused pose)
+                self.control.hold(a.target, now_ns, hover_xy=not self.scale_ok(now_ns))
         nav = self.nav.msg
         if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
             self._airborne_once = True
@@ -566,8 +567,8 @@ class CommunicationNode:
         elif rec.phase is ScalePhase.FAILED:
             self._end_blind(now_ns, regained=False)
             self._reinit_or(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
-        elif wp is not None:
-            self.control.hold(wp, now_ns, rec.climb(height))
+        elif wp is not None:  # height on the altimeter, x, y by the drone's own hover
+            self.control.hold(wp, now_ns, rec.climb(height), hover_xy=True)
 
     def _landing(self, now_ns: int) -> None:
         timeout = (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.landing_timeout_s

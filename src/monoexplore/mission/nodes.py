@@ -350,6 +350,7 @@ class ControlNode:
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
         self._raw: CmdVel | None = None
         self._climb: float | None = None
+        self._hover_xy = False
         self.stale_hovers = self.low_climbs = 0
 
     def _too_low(self) -> bool:
@@ -360,20 +361,25 @@ class ControlNode:
         return flying and a is not None and np.isfinite(a.range_m) and a.range_m < (
             self.min_range_m)
 
-    def hold(self, wp: Waypoint, now_ns: int, climb: float | None = None) -> None:
+    def hold(self, wp: Waypoint, now_ns: int, climb: float | None = None,
+             hover_xy: bool = False) -> None:
         """Fly to ``wp`` with the PID; ``climb`` (ours) replaces its climb command (the scale
-        recovery steers height on the altimeter alone, not on a filter it cannot trust)."""
+        recovery steers height on the altimeter alone, not on a filter it cannot trust).
+        ``hover_xy`` (ours): no horizontal PID command -- the drone's own hover (optical flow)
+        holds the position -- for a map whose scale is not trusted: a rescale of such a map
+        moves the fused position by metres at once, and a PID chasing that jump flew a drone
+        into a wall at 2.5 m/s (gen-1011)."""
         self._raw = None
-        self._climb = climb
+        self._climb, self._hover_xy = climb, hover_xy
         if self.pid.target != wp:
             self.pid.set_target(wp, now_ns)
 
     def hover(self) -> None:
-        self._raw, self._climb = None, None
+        self._raw, self._climb, self._hover_xy = None, None, False
         self.pid.clear_target()
 
     def send(self, cmd: CmdVel) -> None:
-        self._raw, self._climb = cmd, None
+        self._raw, self._climb, self._hover_xy = cmd, None, False
 
     def tick(self, now_ns: int) -> CmdVel:
         if not self.live.check(now_ns).ok:
@@ -385,6 +391,8 @@ class ControlNode:
             cmd = self.pid.update(self.fusion.predicted(now_ns), now_ns)
             if self._climb is not None and self.pid.target is not None:
                 cmd = CmdVel(cmd.linear_x, cmd.linear_y, self._climb, cmd.angular_z)
+            if self._hover_xy and self.pid.target is not None:
+                cmd = CmdVel(0.0, 0.0, cmd.linear_z, cmd.angular_z)
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
             cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
