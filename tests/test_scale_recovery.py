@@ -261,6 +261,18 @@ def test_a_rescale_jump_during_scale_recovery_is_not_chased_by_the_controller() 
     assert math.hypot(raw.linear_x, raw.linear_y) > 0.5
 
 
+def test_recovery_points_are_remembered_only_on_a_map_with_a_trusted_scale() -> None:
+    clock, bus, comm, fusion, _states = _comm()
+    fusion.std = 0.5  # aligned, not converged: hovering falls into SCALE_RECOVERY ...
+    t = _run(clock, bus, comm, 2.0)
+    comm.sm.state = MissionState.HOVERING  # ... test _hovering's bookkeeping on its own
+    comm._remember(t)
+    assert len(comm.recovery.good_positions) == 0
+    fusion.std = 0.02
+    comm._remember(t + 20 * MS)
+    assert len(comm.recovery.good_positions) == 1
+
+
 def test_the_control_node_holds_x_y_by_hover_only_when_asked() -> None:
     from monoexplore.control import Waypoint
 

@@ -383,8 +383,11 @@ class CommunicationNode:
         self._fire(_E.REINIT_STARTED, now_ns, after=failure.value, reinit=self.reinits, **detail)
 
     def _remember(self, now_ns: int) -> None:
+        """A good-tracking pose for the emergency recovery to fly back to -- only on a map
+        with a trusted scale: a pose on an unconverged map is not a place the EKF can find
+        again (its next rescale moves everything by metres)."""
         st = self.fusion.current(now_ns)
-        if self._good >= 1 and st.tracking_good:
+        if self._good >= 1 and st.tracking_good and self.scale_ok(now_ns):
             self.recovery.remember(*st.position, st.yaw)
 
     def _hovering(self, now_ns: int) -> None:
