@@ -66,3 +66,39 @@ def test_camera_blackout_of_2s_is_survived(tmp_path):
     assert [s["to"] for s in steps[lost:lost + 3]] == [
         "ptam_tracking_lost", "ptam_tracking_recovering", "hovering"]
     assert not any(s["to"] == "reinitialising" for s in steps)  # no new map was needed
+
+
+def test_sigterm_to_a_grid_lands_the_running_mission_and_keeps_the_summary(tmp_path):
+    """SIGTERM to ``bench explore`` alone (not its process group, as a scheduler sends it):
+    the running mission is told to land and reports ``aborted``, the missions not started
+    are rows saying so, the summary is written, and the command exits 130 promptly."""
+    import json
+
+    out = tmp_path / "grid"
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    cmd = [sys.executable, "-m", "monoexplore.cli", "bench", "explore", "--rooms", "airlab",
+           "--strategies", "dynamic", "--seeds", "3", "--max-flight-time", "120", "--jobs",
+           "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        mcap = out / "airlab" / "dynamic" / "seed1" / "run.mcap"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # until the first mission is flying
+            if mcap.exists() and mcap.stat().st_size > 3_000_000:
+                break
+            time.sleep(0.5)
+        assert mcap.exists(), "the first mission never started"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err.decode()[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    rows = {r["seed"]: r for r in summary["runs"]}
+    assert rows[1]["outcome"] == "aborted" and rows[1]["collisions"] == 0
+    assert load_report(out / "airlab" / "dynamic" / "seed1" / "report.json").outcome.value == (
+        "aborted")
+    for seed in (2, 3):
+        assert rows[seed]["outcome"] == "failed" and "not run" in rows[seed]["error"]
+    assert scan_recording(mcap).complete

@@ -200,13 +200,19 @@ def _nonnegative_int(text: str) -> int:
 
 
 def cmd_bench_explore(args: argparse.Namespace) -> int:
-    from monoexplore.bench.explore import bench_explore
+    from monoexplore.bench.explore import GridInterrupted, bench_explore
     from monoexplore.world import expand_room_specs
 
     rooms = expand_room_specs(args.rooms.split(","))
-    result = bench_explore(rooms, args.strategies.split(","), args.seeds,
-                           args.json, args.out, jobs=args.jobs,
-                           max_flight_time_s=args.max_flight_time, config_path=args.config)
+    try:
+        result = bench_explore(rooms, args.strategies.split(","), args.seeds,
+                               args.json, args.out, jobs=args.jobs,
+                               max_flight_time_s=args.max_flight_time, config_path=args.config)
+    except GridInterrupted as stop:  # the summary of what ran is written
+        print(stop.result["table"])
+        print(f"interrupted: {len(stop.result['failures'])} runs failed or not run; summary in "
+              f"{args.out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(result["table"])
     for f in result["failures"]:
         print(f"failed: {f}", file=sys.stderr)

@@ -10,13 +10,16 @@ still gets its row: ``outcome: "failed"``, the error text, null metrics. A null 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
@@ -147,18 +150,69 @@ def _run_in_worker(args: tuple[str, str, int, str, float | None, str | None]) ->
         raise RunFailed(describe_error(exc)) from None
 
 
-def _run_isolated(spec: RunSpec) -> str:
+NOT_RUN = "not run: the grid was interrupted"
+
+
+class _Interrupt:
+    """Ctrl-C / SIGTERM during a grid: no further mission starts, every running one is told
+    to land (SIGINT: it lands and writes its report, outcome ``aborted``), and the summary
+    of what ran is still written. One per grid."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self._pools: set[ProcessPoolExecutor] = set()
+        self._lock = threading.Lock()
+
+    def add(self, pool: ProcessPoolExecutor) -> None:
+        with self._lock:
+            self._pools.add(pool)
+
+    def discard(self, pool: ProcessPoolExecutor) -> None:
+        with self._lock:
+            self._pools.discard(pool)
+
+    def __call__(self, signum: int = signal.SIGINT, frame: object = None) -> None:
+        self.event.set()
+        with self._lock:
+            procs = [p for pool in self._pools
+                     for p in (getattr(pool, "_processes", None) or {}).values()]
+        for proc in procs:  # (a terminal's Ctrl-C reached them already; SIGTERM did not)
+            with contextlib.suppress(ProcessLookupError, OSError, ValueError):
+                if proc.pid is not None:
+                    os.kill(proc.pid, signal.SIGINT)
+
+
+def _run_isolated(spec: RunSpec, interrupt: _Interrupt | None = None) -> str:
     """One mission in a fresh process of its own (spawned: a fresh GL context; a worker that
     dies takes no other run with it; ``peak_rss_mb`` is this run's)."""
+    if interrupt is not None and interrupt.event.is_set():
+        raise RunFailed(NOT_RUN)
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-        return pool.submit(_run_in_worker, spec.args()).result()
+        fut = pool.submit(_run_in_worker, spec.args())
+        if interrupt is not None:
+            interrupt.add(pool)
+        try:
+            return fut.result()
+        finally:
+            if interrupt is not None:
+                interrupt.discard(pool)
 
 
-def _attempt(spec: RunSpec, run: Callable[[], str]) -> tuple[RunRow, RunReport | None]:
+def _attempt(spec: RunSpec, run: Callable[[], str],
+             interrupt: _Interrupt | None = None) -> tuple[RunRow, RunReport | None]:
+    if interrupt is not None and interrupt.event.is_set():
+        return failed_row(spec, RunFailed(NOT_RUN)), None
     try:
         report = load_report(run())
-    except Exception as exc:  # one failed mission must not lose the others
+    except (Exception, KeyboardInterrupt) as exc:  # one failed mission must not lose others
+        if isinstance(exc, KeyboardInterrupt) and interrupt is not None:
+            interrupt.event.set()  # a mission stopped on Ctrl-C: start no other
+        written = spec.out / "report.json"
+        if written.is_file():  # it landed and reported before stopping (outcome aborted)
+            with contextlib.suppress(Exception):
+                report = load_report(written)
+                return row_from_report(spec, report), report
         return failed_row(spec, exc), None
     return row_from_report(spec, report), report
 
@@ -169,10 +223,11 @@ def _progress(i: int, n: int, row: RunRow) -> None:
     sys.stderr.flush()
 
 
-def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False
-             ) -> list[tuple[RunRow, RunReport | None]]:
+def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False,
+             interrupt: _Interrupt | None = None) -> list[tuple[RunRow, RunReport | None]]:
     """Every run of ``grid``, in grid order: inline for ``jobs == 0`` (debugging, tests), else
-    each in its own process, ``jobs`` at a time (at most one per core)."""
+    each in its own process, ``jobs`` at a time (at most one per core). After an
+    ``interrupt`` the runs not started are rows that say so (``NOT_RUN``)."""
     done: list[tuple[RunRow, RunReport | None]] = []
 
     def finish(res: tuple[RunRow, RunReport | None]) -> tuple[RunRow, RunReport | None]:
@@ -182,10 +237,12 @@ def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False
         return res
 
     if jobs == 0:
-        return [finish(_attempt(g, lambda g=g: _run_one(g.args()))) for g in grid]
+        return [finish(_attempt(g, lambda g=g: _run_one(g.args()), interrupt)) for g in grid]
     jobs = max(1, min(int(jobs), os.cpu_count() or 1, len(grid) or 1))
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(lambda g: finish(_attempt(g, lambda: _run_isolated(g))), grid))
+        return list(pool.map(
+            lambda g: finish(_attempt(g, lambda: _run_isolated(g, interrupt), interrupt)),
+            grid))
 
 
 # --- aggregates --------------------------------------------------------------------------------
@@ -351,7 +408,9 @@ def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
     labels = room_labels(rooms)
     grid = [RunSpec(r, s, n, run_dir(out, r, s, n, labels[r]), max_flight_time_s, cfg_path)
             for r in rooms for s in strategies for n in seeds]  # fmt: skip
-    results = run_grid(grid, jobs, progress)
+    interrupt = _Interrupt()
+    with _signals_to(interrupt):
+        results = run_grid(grid, jobs, progress, interrupt)
     rows = [row for row, _ in results]
     _coverage_plots(out, labels, [(g, rep) for g, (_, rep) in zip(grid, results, strict=True)])
     result = {"rooms": rooms, "strategies": strategies, "seeds": seeds,
@@ -363,7 +422,34 @@ def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
     atomic_write(out / "summary.md", result["table"])
     if json_path is not None:
         atomic_write(json_path, text)
+    if interrupt.event.is_set():  # the summary of what ran is written: now stop
+        raise GridInterrupted(result)
     return result
+
+
+class GridInterrupted(KeyboardInterrupt):
+    """The grid stopped on Ctrl-C / SIGTERM; ``result`` is what was written (the runs that
+    had not started are rows ``NOT_RUN``)."""
+
+    def __init__(self, result: dict) -> None:
+        super().__init__("the grid was interrupted")
+        self.result = result
+
+
+@contextlib.contextmanager
+def _signals_to(handler: Callable[[int, object], None]) -> Iterator[None]:
+    """SIGINT and SIGTERM call ``handler`` while the grid runs (main thread only)."""
+    old = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread: the caller handles signals
+        pass
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _coverage_plots(out: Path, labels: dict[str, str],
