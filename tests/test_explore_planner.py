@@ -239,7 +239,10 @@ def test_bench_planner_writes_json(tmp_path) -> None:
     res = bench_planner(str(out), sizes=(60, 100), points=2000, repeats=3, dra_sizes=(40,))
     data = json.loads(out.read_text())
     assert set(data["planner_ms_p50"]) == {"60", "100"} and data == res
-    assert all(r["planner_ms_p50"] > 0 for r in data["sizes"])
+    assert set(data["decision_ms_p50"]) == {"60", "100"}
+    for r in data["sizes"]:  # a decision is the update and the plan; planner_ms_p50 the plan
+        assert 0 < r["planner_ms_p50"] < r["decision_ms_p50"]
+        assert r["update_ms_p50"] < r["decision_ms_p50"]
     dt = data["distance_transforms"][0]
     assert dt["size"] == 40 and dt["obstacle_cells"] > 0
     assert 0 <= dt["dra_max_relative_error"] <= dt["dra_relative_error_bound"]

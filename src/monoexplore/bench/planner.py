@@ -93,12 +93,14 @@ def bench_one_size(size: int, points: int, repeats: int, seed: int = 0,
     ms = np.array(totals)
     return {
         "size": size, "cells": size * size, "points": points, "repeats": repeats,
-        "planner_ms_p50": float(np.percentile(ms, 50)),
-        "planner_ms_p90": float(np.percentile(ms, 90)),
-        "planner_ms_max": float(ms.max()),
-        "planner_cpu_ms_p50": float(np.percentile(cpu, 50)),  # this process's CPU time
+        # one whole decision: a new cloud into the grids (update) and the choice (plan)
+        "decision_ms_p50": float(np.percentile(ms, 50)),
+        "decision_ms_p90": float(np.percentile(ms, 90)),
+        "decision_ms_max": float(ms.max()),
+        "decision_cpu_ms_p50": float(np.percentile(cpu, 50)),  # this process's CPU time
         "update_ms_p50": float(np.percentile(updates, 50)),  # filter + grid + visited
-        "decide_only_ms_p50": float(np.percentile(planner.decision_ms[1:], 50)),  # DT + choice
+        # plan() alone (distance transforms + choice): what report.json's planner_ms_p50 is
+        "planner_ms_p50": float(np.percentile(planner.decision_ms[1:], 50)),
         "decision_kinds": kinds,
         "distance_recomputations": planner.distances.recomputations,
     }
@@ -146,8 +148,9 @@ def bench_planner(
 ) -> dict:
     """Run the planner benchmark; write JSON to ``json_path`` if given; return the result.
 
-    ``planner_ms_p50`` per size is the median of one full decision (grid update + distance
-    transforms + target and orientation). Acceptance: <= 10 ms at 200 x 200 with 5,000 points.
+    ``decision_ms_p50`` per size is the median of one full decision (grid update + distance
+    transforms + target and orientation; acceptance: <= 10 ms at 200 x 200 with 5,000 points);
+    ``planner_ms_p50`` is ``plan()`` alone, the same quantity as report.json's.
     ``dra_sizes`` also compares DRA with the exact transforms (DRA is slow: keep them small).
     """
     if points < 1 or repeats < 1 or not sizes or min((*sizes, *dra_sizes)) < 3:
@@ -157,6 +160,7 @@ def bench_planner(
         "benchmark": "planner",
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "sizes": results,
+        "decision_ms_p50": {str(r["size"]): r["decision_ms_p50"] for r in results},
         "planner_ms_p50": {str(r["size"]): r["planner_ms_p50"] for r in results},
         "distance_transforms": [bench_distance_transforms(s, points, seed) for s in dra_sizes],
     }
