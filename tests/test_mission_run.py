@@ -49,6 +49,10 @@ def test_short_mission_flies_safely_and_writes_every_file(run):
     assert 0.15 <= report.coverage <= 1.0 and report.keyframes >= 2
     assert report.ate_rmse_m is not None and report.ate_rmse_m < 0.5
     assert report.coverage_curve[-1][0] == pytest.approx(report.flight_time_s)
+    # realtime_factor counts the whole call (start-up, landing and scoring included); the
+    # flight loop's own factor is beside it and is higher
+    assert 0 < report.realtime_factor < report.flight_realtime_factor
+    assert report.wall_time_s == pytest.approx(report.flight_time_s / report.realtime_factor)
 
 
 def test_state_machine_went_through_init_then_tasks_then_landing(run):

@@ -11,11 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable, Sequence
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
 
+
+_STARTED_S = time.perf_counter()  # the command's start: realtime_factor counts from it
 
 def _print_json(result: dict) -> None:
     print(json.dumps(result, indent=2, sort_keys=False))
@@ -141,7 +144,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
     report = explore(args.room, args.seed, out, strategy=args.strategy,
                      max_flight_time_s=args.max_flight_time, progress=not args.quiet,
-                     config=cfg, drone=args.drone)
+                     config=cfg, drone=args.drone, started_s=_STARTED_S)
     d = report.to_dict()
     d.pop("coverage_curve")
     _print_json(d | {"out": out})

@@ -14,6 +14,9 @@ then ``null`` = not recorded):
 * ``unscaled_flight_s``: seconds flown toward exploration targets before the map's metric
   scale was established (``null``: the mission does not measure it).
 * ``peak_rss_mb``: peak resident memory of the job (the process plus its finished children).
+* ``flight_realtime_factor``: flight seconds per wall second of the flight loop alone (what
+  ``realtime_factor`` meant before 16 Dec); ``realtime_factor`` and ``wall_time_s`` count the
+  whole command, start-up to the report written.
 * ``ablation`` names a non-default perception or control variant such as
   ``"ground-truth perception"`` (``null`` for the real system); runs with different ablations
   are never summarised together.
@@ -184,6 +187,7 @@ class RunReport:
     stop_reason: str | None = None
     unscaled_flight_s: float | None = None
     peak_rss_mb: float | None = None
+    flight_realtime_factor: float | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
@@ -408,6 +412,7 @@ SUMMARY_METRICS: dict[str, Better] = {
     "keyframes": Better.LOWER,
     "map_points": Better.LOWER,
     "peak_rss_mb": Better.LOWER,
+    "flight_realtime_factor": Better.HIGHER,
 }
 TABLE_COLUMNS = (
     "coverage", "free_precision", "occupied_precision", "occupied_recall", "collisions",

@@ -202,7 +202,8 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
 
 def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynamic",
             max_flight_time_s: float | None = None, progress: bool = True,
-            config: MissionConfig | None = None, drone: str = "sim") -> RunReport:
+            config: MissionConfig | None = None, drone: str = "sim",
+            started_s: float | None = None) -> RunReport:
     """Fly one mission and write report.json, map.png, coverage.png and run.mcap in out_dir.
 
     ``room``: a built-in name, a YAML path or a ``Room`` (a malformed file raises ``RoomError``
@@ -210,8 +211,12 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     ``aborted``; the function then raises ``KeyboardInterrupt`` (after every file is written).
     The run is scored after the simulator is closed, so ``peak_rss_mb`` includes its workers.
     ``drone``: the backend (``monoexplore.backends``); the mission gets only its ``Drone``,
-    the evaluation its ground truth.
+    the evaluation its ground truth. ``started_s`` (``time.perf_counter()``; default: now) is
+    when the command started: ``wall_time_s`` / ``realtime_factor`` count from it to the
+    report written (start-up and scoring included); ``flight_realtime_factor`` is the flight
+    loop's alone.
     """
+    t_start = time.perf_counter() if started_s is None else float(started_s)
     from monoexplore.backends import open_backend
     from monoexplore.mission.evaluation import peak_rss_mb
     from monoexplore.world import load_room
@@ -241,6 +246,10 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     def score(run: RunRecord) -> RunReport:
         run = dataclasses.replace(run, peak_rss_mb=peak_rss_mb())
         report = evaluate_run(room_obj, truth, run, out)
+        total_s = time.perf_counter() - t_start  # the whole command, figures drawn
+        report = dataclasses.replace(
+            report, wall_time_s=total_s, flight_realtime_factor=report.realtime_factor,
+            realtime_factor=report.flight_time_s / total_s if total_s > 0 else None)
         write_report(report, out / "report.json")
         return report
 
