@@ -6,4 +6,4 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh --no-dev
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
-exec .venv/bin/monoexplore explore --room airlab --seed 1 --out runs/airlab "$@"
+exec .venv/bin/monoexplore explore --room airlab --seed 1 --out runs/airlab --force "$@"

@@ -456,9 +456,11 @@ def test_a_live_session_flies_and_records_the_given_config(tmp_path):
     base = MissionConfig()
     cfg = dataclasses.replace(base, mission=dataclasses.replace(base.mission,
                                                                 blind_wait_s=5.0))
-    session = LiveSession("airlab", 1, tmp_path, None, cfg)
+    session = LiveSession("airlab", 1, tmp_path / "run", None, cfg)
     assert session.mcfg == cfg
-    assert load_mission_config(tmp_path / "config.yaml") == cfg
+    assert not (tmp_path / "run").exists()  # nothing before the station listens
+    session.prepare()  # (start() does it first)
+    assert load_mission_config(tmp_path / "run" / "config.yaml") == cfg
     assert "blind_wait_s: 5.0" in session._meta["config_yaml"]
 
 

@@ -27,6 +27,32 @@ def _print_json(result: dict) -> None:
 # --- commands ----------------------------------------------------------------------------------
 
 
+def _out_dir(path: str | None, force: bool, flag: str = "--out") -> None:
+    """Refuse an ``--out`` that cannot be a fresh output folder, before anything runs (and
+    without creating anything): a file, a folder that already holds files (unless
+    ``--force``), or a place where no folder can be written."""
+    import os
+    from pathlib import Path
+
+    from monoexplore.errors import ConfigError
+
+    if path is None:
+        return
+    p = Path(path).absolute()
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{flag} {path}: is a file, not a folder")
+    if p.is_dir():
+        if any(p.iterdir()) and not force:
+            raise ConfigError(f"{flag} {path}: already holds files (an earlier run?); choose "
+                              "a new folder, or --force to write over it")
+        where = p
+    else:
+        where = next(a for a in p.parents if a.exists())
+        if not where.is_dir():
+            raise ConfigError(f"{flag} {path}: {where} is a file, not a folder")
+    if not os.access(where, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: cannot write in {where}")
+
 def cmd_rooms(args: argparse.Namespace) -> int:
     from monoexplore.world import builtin_rooms, load_room
 
@@ -68,6 +94,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 def cmd_record(args: argparse.Namespace) -> int:
     from monoexplore.sim.record import record_dataset
 
+    _out_dir(args.out, args.force)
     result = record_dataset(
         args.room, args.trajectory, args.seconds, args.out, seed=args.seed, progress=True
     )
@@ -139,9 +166,10 @@ def cmd_explore(args: argparse.Namespace) -> int:
 
     cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
     parse_drone_spec(args.drone)  # an unknown backend: one line, nothing started
+    out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
+    _out_dir(out, args.force)
     if args.blackout_at is not None:
         cfg = dataclasses.replace(cfg, faults=FaultConfig(args.blackout_at, args.blackout_s))
-    out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
     report = explore(args.room, args.seed, out, strategy=args.strategy,
                      max_flight_time_s=args.max_flight_time, progress=not args.quiet,
                      config=cfg, drone=args.drone, started_s=_STARTED_S)
@@ -176,14 +204,27 @@ def cmd_station(args: argparse.Namespace) -> int:
 
 
 def _seeds(text: str) -> list[int]:
-    """``5`` -> seeds 1..5; ``1,3,7`` -> those seeds."""
+    """``5`` -> seeds 1..5; ``1,3,7`` -> those seeds (each >= 0; at least one)."""
     try:
         if "," in text:
-            return [int(v) for v in text.split(",") if v.strip()]
-        return list(range(1, int(text) + 1))
+            seeds = [int(v) for v in text.split(",") if v.strip()]
+        else:
+            seeds = list(range(1, int(text) + 1))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--seeds: expected N or a list like 1,2,3, got "
                                          f"{text!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"--seeds: expected N >= 1 or a list of seeds >= 0, "
+                                         f"got {text!r}")
+    return seeds
+
+
+def _flight_seconds(text: str) -> float:
+    """A positive duration of at most an hour (a recording keeps every frame)."""
+    v = _positive_float(text)
+    if v > 3600.0:
+        raise argparse.ArgumentTypeError(f"expected at most 3600 s, got {text!r}")
+    return v
 
 
 def _positive_float(text: str) -> float:
@@ -204,9 +245,17 @@ def _nonnegative_int(text: str) -> int:
 
 def cmd_bench_explore(args: argparse.Namespace) -> int:
     from monoexplore.bench.explore import GridInterrupted, bench_explore
+    from monoexplore.errors import ConfigError
+    from monoexplore.explore.config import StrategyKind
     from monoexplore.world import expand_room_specs
 
     rooms = expand_room_specs(args.rooms.split(","))
+    known = [k.value for k in StrategyKind]
+    bad = [st for st in args.strategies.split(",") if st not in known]
+    if bad:
+        raise ConfigError(f"--strategies: unknown {', '.join(map(repr, bad))} "
+                          f"(known: {', '.join(known)})")
+    _out_dir(args.out, args.force)
     try:
         result = bench_explore(rooms, args.strategies.split(","), args.seeds,
                                args.json, args.out, jobs=args.jobs,
@@ -266,21 +315,22 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("record", help="fly a scripted trajectory and record a EuRoC dataset")
     s.add_argument("--room", required=True, help=room_help)
     s.add_argument("--trajectory", required=True, choices=["survey", "rotation", "init"])
-    s.add_argument("--seconds", type=_positive_float, default=60.0)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seconds", type=_flight_seconds, default=60.0, help="(0, 3600]")
+    s.add_argument("--seed", type=_nonnegative_int, default=0)
     s.add_argument("--out", required=True, help="dataset folder to create")
+    s.add_argument("--force", action="store_true", help="write over a folder that holds files")
     s.set_defaults(func=cmd_record)
 
     s = sub.add_parser("demo", help="record the scripted survey of a room and draw it")
     s.add_argument("--room", default="airlab", help=room_help)
-    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--seed", type=_nonnegative_int, default=1)
     s.add_argument("--out", default="runs/airlab")
     s.set_defaults(func=cmd_demo)
 
     strategies = ["dynamic", "circle", "star", "double_half_star", "nearest_frontier"]
     s = sub.add_parser("explore", help="fly an autonomous exploration mission (the main job)")
     s.add_argument("--room", default="airlab", help=room_help)
-    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--seed", type=_nonnegative_int, default=1)
     s.add_argument("--out", default=None, help="run folder (default runs/ROOM-STRATEGY-SEED)")
     s.add_argument("--strategy", default="dynamic", choices=strategies)
     s.add_argument("--max-flight-time", type=float, default=None, metavar="T",
@@ -291,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
+    s.add_argument("--force", action="store_true", help="write over a run folder that holds files")
     s.set_defaults(func=cmd_explore)
 
     s = sub.add_parser("config", help="the configuration tree")
@@ -306,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("station", help="the ground station: a live web GUI to watch and "
                        "command the drone (or replay a recording)")
     s.add_argument("--room", default="airlab", help=room_help)
-    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--seed", type=_nonnegative_int, default=1)
     s.add_argument("--host", default="127.0.0.1", help="listen address (default localhost only)")
     s.add_argument("--port", type=int, default=8765)
     s.add_argument("--out", default=None, help="folder for run.mcap (default a temp folder)")
@@ -326,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = bsub.add_parser("render", help="camera rendering time per frame")
     b.add_argument("--room", default="airlab", help=room_help)
     b.add_argument("--frames", type=int, default=300)
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--seed", type=_nonnegative_int, default=0)
     b.add_argument("--json", default=None, help="write the result here")
     b.set_defaults(func=cmd_bench_render)
 
@@ -336,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = bsub.add_parser("control", help="closed-loop hold/square/dead-reckoning figures")
     b.add_argument("--room", default="airlab", help=room_help)
-    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--seed", type=_nonnegative_int, default=1)
     b.add_argument("--tum-defaults", action="store_true", help="tum_ardrone's motion constants")
     b.add_argument("--json", default=None)
     b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
@@ -363,7 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seeds", type=_seeds, default=[1], help="N (= 1..N) or a list 1,2,3")
     b.add_argument("--json", default=None)
     b.add_argument("--out", default="runs/bench_explore")
-    b.add_argument("--jobs", type=int, default=2, help="parallel missions (<= cores)")
+    b.add_argument("--jobs", type=_nonnegative_int, default=2,
+                   help="parallel missions (<= cores; 0 = inline)")
+    b.add_argument("--force", action="store_true", help="write over a folder that holds files")
     b.add_argument("--max-flight-time", type=float, default=None, metavar="T")
     b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_explore)

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from monoexplore.errors import ConfigError
 from monoexplore.eval import RunReport, load_report
 from monoexplore.eval.report import SUMMARY_METRICS, Better, atomic_write, median
 from monoexplore.viz.map_figure import save_coverage_plot
@@ -404,7 +405,10 @@ def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
     cfg_path = None if config_path is None else str(Path(config_path).resolve())
     load_mission_config(cfg_path)  # a bad file fails here, before any mission flies
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"grid folder {out}: cannot create it ({exc.strerror or exc})") from None
     labels = room_labels(rooms)
     grid = [RunSpec(r, s, n, run_dir(out, r, s, n, labels[r]), max_flight_time_s, cfg_path)
             for r in rooms for s in strategies for n in seeds]  # fmt: skip

@@ -125,7 +125,10 @@ class EurocWriter:
         self.root = Path(root)
         mav = self.root / "mav0"
         (mav / "cam0" / "data").mkdir(parents=True, exist_ok=True)
-        (self.root / "info.yaml").write_text(yaml.safe_dump(info, sort_keys=False))
+        # "complete: false" until the recording finishes: a folder left by an interrupted or
+        # killed recording keeps its rows but never passes for a whole dataset
+        self._info = {**info, "complete": False}
+        (self.root / "info.yaml").write_text(yaml.safe_dump(self._info, sort_keys=False))
         (mav / "cam0" / "sensor.yaml").write_text(
             yaml.safe_dump(euroc_sensor_yaml(camera, T_body_cam, camera_rate_hz), sort_keys=False)
         )
@@ -156,8 +159,16 @@ class EurocWriter:
     def __enter__(self) -> EurocWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: object, *exc: object) -> None:
         self.close()
+        if exc_type is None:
+            self.finish()
+
+    def finish(self) -> None:
+        """Mark the dataset complete (``info.yaml``: ``complete: true``), atomically."""
+        tmp = self.root / "info.yaml.tmp"
+        tmp.write_text(yaml.safe_dump({**self._info, "complete": True}, sort_keys=False))
+        tmp.replace(self.root / "info.yaml")
 
     def write_image(self, msg: Image, arrival_ns: int) -> None:
         name = f"{msg.header.stamp_ns}.png"
@@ -275,6 +286,11 @@ class EurocDataset:
             raise DatasetError(f"{self.root}: not a EuRoC/ASL dataset (no mav0/ folder)")
         info_path = self.root / "info.yaml"
         self.info: dict = yaml.safe_load(info_path.read_text()) if info_path.exists() else {}
+        if not isinstance(self.info, dict):
+            raise DatasetError(f"{info_path}: expected a mapping, got {type(self.info).__name__}")
+        if self.info.get("complete") is False:  # (a dataset from before the key is accepted)
+            raise DatasetError(f"{self.root}: its recording did not finish (info.yaml "
+                               "complete: false; interrupted or killed): record it again")
         self.camera = CameraModel.load_yaml(mav / "cam0" / "camera_info.yaml")
         sensor = yaml.safe_load((mav / "cam0" / "sensor.yaml").read_text())
         try:

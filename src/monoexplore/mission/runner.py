@@ -225,7 +225,10 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     cfg = configure(config, strategy, max_flight_time_s)
     room_obj = room if isinstance(room, Room) else load_room(room)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"run folder {out}: cannot create it ({exc.strerror or exc})") from None
     # sim: frames rendered in a worker process, pipelined with the loop (same images)
     backend = open_backend(drone, room_obj, seed, render_worker=True)
     if backend.truth is None:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from monoexplore import __version__
 from monoexplore.clock import ns_to_s, s_to_ns
 from monoexplore.dataset import EurocWriter
-from monoexplore.errors import MonoexploreError
+from monoexplore.errors import DatasetError, MonoexploreError
 from monoexplore.geometry.transforms import R_BODY_CAM, make_T, rpy_to_quat
 from monoexplore.messages import Altimeter, FlightState, Image, Navdata
 from monoexplore.sim.drone import SimDrone, make_sim_drone
@@ -133,6 +133,11 @@ def record_dataset(
     }
     wall0 = time.perf_counter()
     try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise DatasetError(f"dataset folder {out}: cannot create it "
+                               f"({exc.strerror or exc})") from None
         with EurocWriter(out, drone.camera, T_body_cam, info) as writer:
             worst = fly_and_record(drone, traj, writer, cfg, progress=progress)
             frames = writer.frames

@@ -52,11 +52,9 @@ class LiveSession:
         self.cfg = config or StationConfig()
         self.room = room if isinstance(room, Room) else load_room(room)
         self.out = Path(out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
         self.recording = self.out / "run.mcap"
         self.mcfg = mission_config or MissionConfig()
         self._config_yaml = mission_config_yaml(self.mcfg)
-        atomic_write(self.out / "config.yaml", self._config_yaml)  # like an explore run
         self.seed = seed
         parse_drone_spec(drone)  # an unknown backend is refused before anything starts
         self.drone_spec = drone
@@ -89,9 +87,21 @@ class LiveSession:
                                       client=r.client, reason=r.reason)
 
     # --- the mission thread ---------------------------------------------------------------
+    def prepare(self) -> None:
+        """The run folder and its ``config.yaml`` (like an explore run): written when the
+        session starts, after the station is listening, so that a refused start (a port in
+        use) leaves nothing behind."""
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise MonoexploreError(f"station: cannot create {self.out} "
+                                   f"({exc.strerror or exc})") from None
+        atomic_write(self.out / "config.yaml", self._config_yaml)
+
     def start(self, timeout_s: float = 120.0) -> None:
         """Build the drone and the stack IN the mission thread (the renderer's EGL context
         belongs to the thread that created it), start recording, then tick."""
+        self.prepare()
         self._ready = threading.Event()
         self._thread = threading.Thread(target=self._run, name="station-mission", daemon=True)
         self._thread.start()
