@@ -295,6 +295,30 @@ def test_the_control_node_holds_x_y_by_hover_only_when_asked() -> None:
     assert tick(60 * MS).linear_x != 0.0
 
 
+def test_the_untrusted_hold_brings_the_drone_back_on_navdata_odometry() -> None:
+    """hover_xy holds x, y on the integrated navdata velocities (not on the map): drifting
+    0.3 m/s forward for 1 s, the command tilts back; the map position does not enter."""
+    from monoexplore.control import Waypoint
+
+    clock, bus, comm, fusion, _states = _comm()
+    comm.control.hold(Waypoint(10.0, 0.0, 1.2, 0.0), 0, hover_xy=True)
+
+    def nav(t_ns: int, vx: float) -> None:
+        clock.set_ns(t_ns)
+        bus.publish("/drone/navdata", Navdata(Header(0, t_ns, "base_link"), 0, 0, 0, vx, 0, 0,
+                                              1.2, 90.0, FlightState.HOVERING))
+
+    for k in range(1, 201):  # 1 s at 200 Hz, drifting forward at 0.3 m/s
+        nav(k * 5 * MS, 0.3)
+    cmd = comm.control.tick(clock.now_ns())
+    assert cmd.linear_x < -0.1 and abs(cmd.linear_y) < 1e-9  # back, against the drift
+    fusion.xy = (-17.0, 3.0)  # a map jump changes nothing
+    assert comm.control.tick(clock.now_ns()).linear_x == pytest.approx(cmd.linear_x)
+    for k in range(201, 401):  # at rest, 0.3 m ahead of the anchor: still pulled back
+        nav(k * 5 * MS, 0.0)
+    assert comm.control.tick(clock.now_ns()).linear_x < 0.0
+
+
 def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight() -> None:
     clock, bus, comm, fusion, _states = _comm()
     comm.sm.state = MissionState.MOVING

@@ -15,6 +15,7 @@ simulation clock); the SLAM mapper is the one real thread (PTAM's), unless ``inl
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 
@@ -351,7 +352,37 @@ class ControlNode:
         self._raw: CmdVel | None = None
         self._climb: float | None = None
         self._hover_xy = False
+        # navdata odometry: optical-flow velocities integrated in the navdata yaw frame
+        self._odom = np.zeros(2)
+        self._anchor = np.zeros(2)
+        self._nav_t: int | None = None
+        bus.subscribe("/drone/navdata", self._integrate_odometry)
         self.stale_hovers = self.low_climbs = 0
+
+    def _integrate_odometry(self, n: Navdata) -> None:
+        t = n.header.stamp_ns
+        if self._nav_t is not None and t > self._nav_t and math.isfinite(
+                n.vx_mps + n.vy_mps + n.yaw_rad):
+            c, s_ = math.cos(n.yaw_rad), math.sin(n.yaw_rad)
+            dt = (t - self._nav_t) * 1e-9
+            self._odom += dt * np.array((c * n.vx_mps - s_ * n.vy_mps,
+                                         s_ * n.vx_mps + c * n.vy_mps))
+        self._nav_t = t
+
+    def _odometry_hold(self) -> tuple[float, float]:
+        """PD on the navdata odometry towards the anchor (tum_ardrone's tilt gains), in the
+        heading frame: (forward, left) tilt commands."""
+        n = self.nav.msg
+        if n is None or not math.isfinite(n.vx_mps + n.vy_mps + n.yaw_rad):
+            return 0.0, 0.0
+        g = self.pid.gains
+        e = self._anchor - self._odom
+        c, s_ = math.cos(n.yaw_rad), math.sin(n.yaw_rad)
+        e_fwd, e_left = c * e[0] + s_ * e[1], -s_ * e[0] + c * e[1]
+        out = []
+        for err, v in ((e_fwd, n.vx_mps), (e_left, n.vy_mps)):
+            out.append(min(g.max_rp, max(-g.max_rp, g.kp_rp * err - g.kd_rp * v)))
+        return out[0], out[1]
 
     def _too_low(self) -> bool:
         """The ultrasound (a sensor, not the estimate) says the hull is about to skim whatever
@@ -365,11 +396,15 @@ class ControlNode:
              hover_xy: bool = False) -> None:
         """Fly to ``wp`` with the PID; ``climb`` (ours) replaces its climb command (the scale
         recovery steers height on the altimeter alone, not on a filter it cannot trust).
-        ``hover_xy`` (ours): no horizontal PID command -- the drone's own hover (optical flow)
-        holds the position -- for a map whose scale is not trusted: a rescale of such a map
-        moves the fused position by metres at once, and a PID chasing that jump flew a drone
-        into a wall at 2.5 m/s (gen-1011)."""
+        ``hover_xy`` (ours): x, y are held where they are on the navdata odometry alone (the
+        optical-flow velocities integrated here), not on the fused map position -- for a map
+        whose scale is not trusted: a rescale of such a map moves the fused position by
+        metres at once, and a PID chasing that jump flew a drone into a wall at 2.5 m/s
+        (gen-1011); the drone's own hover without a hold drifted into walls over a 40 s
+        scale recovery (test grid on 588beca)."""
         self._raw = None
+        if hover_xy and (not self._hover_xy or self.pid.target != wp):
+            self._anchor = self._odom.copy()  # hold here, on navdata odometry
         self._climb, self._hover_xy = climb, hover_xy
         if self.pid.target != wp:
             self.pid.set_target(wp, now_ns)
@@ -392,7 +427,8 @@ class ControlNode:
             if self._climb is not None and self.pid.target is not None:
                 cmd = CmdVel(cmd.linear_x, cmd.linear_y, self._climb, cmd.angular_z)
             if self._hover_xy and self.pid.target is not None:
-                cmd = CmdVel(0.0, 0.0, cmd.linear_z, cmd.angular_z)
+                fwd, left = self._odometry_hold()
+                cmd = CmdVel(fwd, left, cmd.linear_z, cmd.angular_z)
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
             cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
