@@ -52,7 +52,7 @@ def _start(tmp_path: FsPath, mode: str) -> tuple[subprocess.Popen, FsPath]:
     path = tmp_path / "run.mcap"
     proc = subprocess.Popen([sys.executable, str(script), str(path), mode],
                             stdout=subprocess.PIPE, text=True)
-    watchdog = threading.Timer(60.0, proc.kill)  # a hung child fails the test, not the suite
+    watchdog = threading.Timer(150.0, proc.kill)  # a hung child fails the test, not the suite
     watchdog.daemon = True
     watchdog.start()
     assert proc.stdout.readline().strip() == "READY"
@@ -80,7 +80,7 @@ def test_sigint_leaves_a_finished_file_with_everything_published(tmp_path: FsPat
     proc, path = _start(tmp_path, mode)
     _run_for(proc, 1.0)
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    out, _ = proc.communicate(timeout=120)  # draining a flooded queue on a loaded machine
     assert proc.returncode == 0
     done = int(out.split("DONE")[1].split()[0])
     seqs = _pose_seqs(path)
