@@ -353,8 +353,8 @@ class CommunicationNode:
                 self.bus.publish("/events", event(self.bus, SLAM_RESET))
             elif isinstance(a, SendCommand):
                 self.control.send(a.cmd)
-            elif isinstance(a, HoldPosition):  # on a map without a trusted scale yet,
-                # the drone's own hover holds x, y (a rescale can move the fused pose)
+            elif isinstance(a, HoldPosition):  # on a map without a trusted scale yet, x, y
+                # are held on navdata odometry (a rescale can move the fused pose by metres)
                 self.control.hold(a.target, now_ns, hover_xy=not self.scale_ok(now_ns))
         nav = self.nav.msg
         if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
@@ -570,7 +570,7 @@ class CommunicationNode:
         elif rec.phase is ScalePhase.FAILED:
             self._end_blind(now_ns, regained=False)
             self._reinit_or(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
-        elif wp is not None:  # height on the altimeter, x, y by the drone's own hover
+        elif wp is not None:  # height on the altimeter, x, y on navdata odometry
             self.control.hold(wp, now_ns, rec.climb(height), hover_xy=True)
 
     def _landing(self, now_ns: int) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 
 from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import PidController, Waypoint
+from monoexplore.control.pid import to_body
 from monoexplore.drone.interface import Drone
 from monoexplore.explore import DronePose, Planner
 from monoexplore.explore.blank_view import BlankViewConfig, blank_fraction
@@ -376,9 +377,7 @@ class ControlNode:
         if n is None or not math.isfinite(n.vx_mps + n.vy_mps + n.yaw_rad):
             return 0.0, 0.0
         g = self.pid.gains
-        e = self._anchor - self._odom
-        c, s_ = math.cos(n.yaw_rad), math.sin(n.yaw_rad)
-        e_fwd, e_left = c * e[0] + s_ * e[1], -s_ * e[0] + c * e[1]
+        e_fwd, e_left = to_body(self._anchor - self._odom, n.yaw_rad)
         out = []
         for err, v in ((e_fwd, n.vx_mps), (e_left, n.vy_mps)):
             out.append(min(g.max_rp, max(-g.max_rp, g.kp_rp * err - g.kd_rp * v)))
