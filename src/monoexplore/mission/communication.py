@@ -245,7 +245,7 @@ class CommunicationNode:
 
     def _enter(self, state: MissionState, now_ns: int) -> None:
         if state is _S.HOVERING:
-            self.task, self._awaiting, self._answer = None, False, None
+            self._forget_task()
             self._hold_here(now_ns)
         elif state is _S.PTAM_TRACKING_LOST:
             if self.task is not None:  # (ours) never send it to the same target again
@@ -261,7 +261,7 @@ class CommunicationNode:
             st = self.fusion.current(now_ns)
             self.recovery.start(now_ns, st.position, st.yaw)
         elif state is _S.SCALE_RECOVERY:
-            self.task, self._awaiting, self._answer = None, False, None
+            self._forget_task()
             self.scale_recoveries += 1
             self.scale_recovery.start(now_ns, self.fusion.current(now_ns), self.cruise_z)
         elif state is _S.LANDING:
@@ -270,6 +270,10 @@ class CommunicationNode:
         elif state is _S.LANDED:
             self.touchdown_ns = now_ns
             self.control.send(CmdVel())
+
+    def _forget_task(self) -> None:
+        """No task, no request out, no answer pending."""
+        self.task, self._awaiting, self._answer = None, False, None
 
     def _hold_here(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)
@@ -377,7 +381,7 @@ class CommunicationNode:
             self._fire(failure, now_ns, **detail)
             return
         self.reinits += 1
-        self.task, self._awaiting, self._answer = None, False, None
+        self._forget_task()
         self.autoinit = AutoInit(self.cfg.control.autoinit, airborne=True)
         self._init_ns = now_ns
         self._fire(_E.REINIT_STARTED, now_ns, after=failure.value, reinit=self.reinits, **detail)
