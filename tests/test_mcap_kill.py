@@ -16,13 +16,19 @@ from rosbags.highlevel import AnyReader
 from monoexplore.bus import read_recording, repair_recording, scan_recording
 
 CHILD = r'''
-import sys, time
+import signal, sys, time
 import numpy as np
 from monoexplore.bus import Bus, McapRecorder, RecorderConfig
 from monoexplore.clock import WallClock
 from monoexplore.messages import Header, Image, PoseStamped
 
 path, mode = sys.argv[1], sys.argv[2]
+# A process started from a worker that ignores or blocks SIGINT (pytest-xdist workers, a
+# background job without job control) inherits that disposition and Python then installs no
+# KeyboardInterrupt handler; the product installs its own handlers (mission/runner.py), and so
+# does this child.
+signal.signal(signal.SIGINT, signal.default_int_handler)
+signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 clock = WallClock()
 bus = Bus(clock)
 rng = np.random.default_rng(0)
