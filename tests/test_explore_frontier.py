@@ -10,7 +10,12 @@ from hypothesis import strategies as st
 
 from monoexplore.explore.config import ExploreConfig, FrontierConfig
 from monoexplore.explore.decision import DecisionKind, decide_frontier
-from monoexplore.explore.frontier import frontier_cells, frontier_regions, nearest_frontier
+from monoexplore.explore.frontier import (
+    frontier_cells,
+    frontier_regions,
+    line_of_sight,
+    nearest_frontier,
+)
 from monoexplore.explore.grid import DronePose, GridGeometry
 from monoexplore.explore.orientation import angle_diff_deg
 from monoexplore.explore.targets import planning_maps
@@ -98,3 +103,109 @@ def test_property_frontier_targets_keep_the_clearance(seed: int, w: int, h: int)
         assert np.hypot(fr - plan.row, fc - plan.col).min() * 0.1 >= cfg.clearance_m - 1e-9
     assert tuple(plan.path_cells[0]) == start
     assert tuple(plan.path_cells[-1]) == (plan.row, plan.col)
+
+
+def _wall_strip_scene() -> tuple[np.ndarray, np.ndarray, DronePose]:
+    """A wall at row 60 with an unknown strip (rows 58-59) before it: every cell within
+    0.8 m of the frontier (row 57) is within 1.2 m of the wall, so there is no near goal."""
+    obstacle = np.zeros(GEO.shape, dtype=bool)
+    obstacle[60, :] = True
+    unknown = np.zeros(GEO.shape, dtype=bool)
+    unknown[58:60, :] = True
+    unknown[61:, :] = True
+    return obstacle, unknown, DronePose(4.05, 1.05, 1.0, 0.0)
+
+
+def test_a_frontier_along_a_wall_is_looked_at_from_afar() -> None:
+    obstacle, unknown, pose = _wall_strip_scene()
+    maps = planning_maps(GEO, obstacle, unknown)
+    cfg = FrontierConfig()  # clearance 1.2 m, far views 2.4-3.4 m
+    start = GEO.cell_of(pose.x, pose.y)
+    assert nearest_frontier(maps, unknown, start, cfg, 0.5, 0.45) is None  # Yamauchi: none
+    none = np.zeros(GEO.shape, dtype=bool)
+    plan = nearest_frontier(maps, unknown, start, cfg, 0.5, 0.45, far_excluded=none)
+    assert plan is not None and plan.far
+    assert plan.row == 57 - 34  # the nearest cell 3.4 m from the frontier, straight ahead
+    assert plan.front_cell[0] == 57 and angle_diff_deg(plan.look_deg, 90.0) <= 1.0
+    excluded = np.zeros(GEO.shape, dtype=bool)
+    excluded[57, :] = True  # every frontier cell looked at from afar often enough
+    assert nearest_frontier(maps, unknown, start, cfg, 0.5, 0.45, excluded) is None
+
+
+def test_a_far_look_needs_a_line_of_sight_across_proven_cells() -> None:
+    obstacle, unknown, pose = _wall_strip_scene()
+    unknown[25:40, :] = True  # an unknown band across the room between drone and frontier
+    unknown[25:40, 78:] = False  # ... but for a passage at the east edge
+    maps = planning_maps(GEO, obstacle, unknown)
+    none = np.zeros(GEO.shape, dtype=bool)
+    plan = nearest_frontier(maps, unknown, GEO.cell_of(pose.x, pose.y), FrontierConfig(),
+                            0.5, 0.45, none)
+    assert plan is None or plan.far is False or plan.row >= 40  # not from behind the band
+    see = ~unknown & ~obstacle
+    assert not line_of_sight(see, (20, 40), (57, 40))
+    assert line_of_sight(see, (45, 40), (57, 40))
+
+
+def test_the_dynamic_fallback_counts_far_looks_per_place() -> None:
+    obstacle, unknown, pose = _wall_strip_scene()
+    maps = planning_maps(GEO, obstacle, unknown)
+    cfg = ExploreConfig()
+    looks = np.zeros(GEO.shape, dtype=np.int16)
+    told: list[tuple[int, int]] = []
+
+    def count(r: int, c: int) -> None:
+        told.append((r, c))
+        looks[max(0, r - 5):r + 6, max(0, c - 5):c + 6] += 1
+
+    for _ in range(2):
+        d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
+        assert d.kind is DecisionKind.FRONTIER
+    assert len(told) == 2 and told[0] == told[1]  # the same place twice ...
+    d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
+    assert d.kind is DecisionKind.FRONTIER and told[2] != told[0]  # ... then elsewhere
+
+
+def test_after_a_far_look_the_planner_steps_sideways_at_the_heading() -> None:
+    from monoexplore.explore.decision import decide_parallax
+
+    obstacle, unknown, _ = _wall_strip_scene()
+    maps = planning_maps(GEO, obstacle, unknown)
+    cfg = ExploreConfig()
+    looking = DronePose(4.05, 2.35, 1.0, math.pi / 2)  # at the far-look cell, facing the wall
+    d = decide_parallax(maps, looking, cfg)
+    assert d.kind is DecisionKind.PARALLAX
+    assert math.isclose(d.x, 4.05 - 0.4, abs_tol=1e-9) and math.isclose(d.y, 2.35, abs_tol=1e-9)
+    assert d.yaw_deg == 90  # the heading is kept: both frames see the same floor
+    blocked = obstacle.copy()
+    blocked[:, 36] = True  # a wall 0.4 m to the left (west): step right instead
+    d = decide_parallax(planning_maps(GEO, blocked, unknown), looking, cfg)
+    assert d.kind is DecisionKind.PARALLAX and math.isclose(d.x, 4.05 + 0.4, abs_tol=1e-9)
+    blocked[:, 44] = True  # and to the right: no step, hover
+    assert decide_parallax(planning_maps(GEO, blocked, unknown), looking, cfg).kind is (
+        DecisionKind.NONE)
+
+
+def test_the_planner_follows_a_far_look_with_its_parallax_step(monkeypatch) -> None:
+    """The wiring: nothing for the FFC, a far look from the frontier fallback, then the
+    sideways step, then planning as usual."""
+    from monoexplore.explore import Planner
+    from monoexplore.explore import planner as planner_module
+    from monoexplore.explore.decision import hover
+
+    monkeypatch.setattr(planner_module, "decide_dynamic", lambda maps, p, cfg: hover(p))
+    pl = Planner(ExploreConfig())
+    occ, geo = pl.occupancy, pl.occupancy.geometry
+    r0, c0 = geo.cell_of(0.0, 0.0)
+    occ.free[r0 - 40:r0 + 17, c0 - 40:c0 + 40] = True  # proven floor up to a strip ...
+    occ._obstacle[r0 + 20, c0 - 40:c0 + 40] = True  # ... before a wall 2 m north
+    occ.free &= ~occ._obstacle
+    occ.version += 1
+    pose = DronePose(0.05, -1.5, 1.0, 0.0)
+    first = pl.plan(pose)
+    assert first.kind is DecisionKind.FRONTIER  # a far look (north or south: both 2.5 m off)
+    assert pl._parallax_due
+    there = DronePose(first.x, first.y, 1.0, math.radians(first.yaw_deg))
+    second = pl.plan(there)
+    assert second.kind is DecisionKind.PARALLAX and second.yaw_deg == first.yaw_deg
+    assert math.isclose(math.hypot(second.x - there.x, second.y - there.y), 0.4, abs_tol=1e-6)
+    assert pl.plan(there).kind is not DecisionKind.PARALLAX  # one step per far look

@@ -193,6 +193,11 @@ class TargetConfig:
     # keeps this far from it, and a path this far (or as far as the drone already is)
     unknown_clearance_m: float = 0.5
     path_unknown_clearance_m: float = 0.45  # hull 0.26 m + control and estimate error
+    # (ours, issue 11) unknown seams at most this many cells wide between proven cells (not
+    # touching an obstacle) do not count as unknown for planning: 1 cell = 0.1 m, narrower
+    # than any obstacle of the room distribution (pillars and stools are >= 0.3 m across);
+    # 0 = every unknown cell counts (the grid published is unchanged either way)
+    unknown_gap_cells: int = 1
     frontier_fallback: bool = True  # (ours) no FFC target: fly to the nearest frontier,
     look_after_nones: int = 2  # then, after this many "nothing" answers, look around
 
@@ -204,6 +209,9 @@ class TargetConfig:
             raise ConfigError("targets: need fov_sector_deg <= forward_sector_deg <= 360")
         if self.path_clearance_m > self.safety_distance_m:
             raise ConfigError("targets.path_clearance_m must not exceed safety_distance_m")
+        if not isinstance(self.unknown_gap_cells, int) or self.unknown_gap_cells < 0:
+            raise ConfigError("targets.unknown_gap_cells must be an integer >= 0, got "
+                              f"{self.unknown_gap_cells!r}")
         for name in ("unknown_clearance_m", "path_unknown_clearance_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -249,8 +257,33 @@ class FrontierConfig:
     # without turning free or occupied shows nothing to map (a plain wall): no frontier
     look_range_m: float = 2.5
     retire_looks: int = 15
+    # (ours, issue 11) the dynamic strategy's frontier fallback may also look at a frontier
+    # from this far, across proven cells: a level camera at the 1.1 m cruise height sees the
+    # floor only from ~2.3 m out, so the floor along a wall is proven from the far side of
+    # the room, not next to it (gen-5, training: `complete` with the strip along two walls
+    # unknown). At most max_far_looks such looks at one place (0.5 m); () = off.
+    far_view_m: tuple[float, ...] = (2.4, 3.4)
+    max_far_looks: int = 2
+    # ... each followed by a sideways step this long at the look's heading: the floor view
+    # needs a baseline between two frames of the same floor (0 = no step)
+    parallax_step_m: float = 0.4
+    # ... and its goals keep this far from obstacles (its paths: targets.path_clearance_m):
+    # below half the narrowest arm of the room distribution (1.6 m), or no arm is ever a
+    # goal; 1.2 m left no goal at all in a 3 m wide room with a few stray points (gen-8)
+    fallback_goal_clearance_m: float = 0.75
 
     def __post_init__(self) -> None:
+        if self.far_view_m and not (len(self.far_view_m) == 2
+                                    and 0 < self.far_view_m[0] < self.far_view_m[1]):
+            raise ConfigError("frontier.far_view_m must be () or (near, far) with "
+                              f"0 < near < far, got {self.far_view_m!r}")
+        if not (math.isfinite(self.parallax_step_m) and 0 <= self.parallax_step_m <= 1.0):
+            raise ConfigError("frontier.parallax_step_m must be in [0, 1] m, got "
+                              f"{self.parallax_step_m!r}")
+        if not isinstance(self.max_far_looks, int) or self.max_far_looks < 0:
+            raise ConfigError("frontier.max_far_looks must be an integer >= 0, got "
+                              f"{self.max_far_looks!r}")
+        _positive("frontier.fallback_goal_clearance_m", self.fallback_goal_clearance_m)
         _positive("frontier.min_frontier_size_m", self.min_frontier_size_m)
         _positive("frontier.clearance_m", self.clearance_m)
         _positive("frontier.look_range_m", self.look_range_m)

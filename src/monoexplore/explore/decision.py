@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,7 @@ class DecisionKind(enum.StrEnum):
     FALLBACK = TargetKind.FALLBACK.value
     FRONTIER = "frontier"
     LOOK = "look"  # (ours) turn on the spot towards a heading not yet looked at from here
+    PARALLAX = "parallax"  # (ours) a sideways step at the heading after a far look
     STATIC = "static"
     NONE = "none"  # nothing safe to do (or the static path is finished): hover
 
@@ -143,17 +145,63 @@ def decide_look(view_poses: np.ndarray, pose: DronePose, radius_m: float = 0.5,
 
 
 def decide_frontier(
-    maps: PlanningMaps, unknown: np.ndarray, pose: DronePose, cfg: ExploreConfig
+    maps: PlanningMaps, unknown: np.ndarray, pose: DronePose, cfg: ExploreConfig,
+    far_excluded: np.ndarray | None = None,
+    on_far: Callable[[int, int], None] | None = None,
 ) -> Decision:
-    """Nearest-frontier baseline: go to the frontier, look towards its unknown side."""
+    """Nearest-frontier baseline: go to the frontier, look towards its unknown side. With
+    ``far_excluded`` also from afar (``frontier.far_view_m``); ``on_far(row, col)`` is told
+    the frontier cell of a far look."""
     start = maps.geometry.cell_of(pose.x, pose.y)
     if not maps.geometry.inside(*start):
         return hover(pose)
     t = cfg.targets
+    # the dynamic strategy's fallback (far looks on) flies its paths with the FFC rays'
+    # clearance and may end them in an arm of the room (fallback_goal_clearance_m); the
+    # baseline keeps its single clearance for paths and goals
+    fb = far_excluded is not None
     plan = nearest_frontier(maps, unknown, start, cfg.frontier, t.unknown_clearance_m,
-                            t.path_unknown_clearance_m)
+                            t.path_unknown_clearance_m, far_excluded,
+                            t.path_clearance_m if fb else None,
+                            cfg.frontier.fallback_goal_clearance_m if fb else None)
     if plan is None:
         return hover(pose)
+    if plan.far and on_far is not None:
+        on_far(*plan.front_cell)
     path = np.array([maps.geometry.centre_of(r, c) for r, c in plan.path_cells]).reshape(-1, 2)
     return _finish(maps, cfg, pose, DecisionKind.FRONTIER, plan.row, plan.col, plan.look_deg,
                    utility=-plan.path_length_m, path_xy=path)
+
+
+def decide_parallax(maps: PlanningMaps, pose: DronePose, cfg: ExploreConfig) -> Decision:
+    """(ours, issue 11) After a look at a frontier from afar: a sideways step of
+    ``frontier.parallax_step_m`` at the same heading, to whichever side is navigable (left
+    first), so that the floor view gets two frames of the looked-at floor with a baseline
+    (a turn on the spot has none and proves nothing). Hover if neither side is clear."""
+    geo, t = maps.geometry, cfg.targets
+    step = cfg.frontier.parallax_step_m
+    if step <= 0:
+        return hover(pose)
+    here = geo.cell_of(pose.x, pose.y)
+    if not geo.inside(*here):
+        return hover(pose)
+    ok = (maps.known_free | maps.visited) & ~maps.obstacle
+    obj0, unk0 = maps.dist_obj_m[here], maps.dist_unk_m[here]
+    lx, ly = -math.sin(pose.yaw), math.cos(pose.yaw)
+    n = max(2, math.ceil(step / (geo.resolution_m / 2)))
+    for side in (1.0, -1.0):
+        k = np.linspace(0.0, step, n + 1)[1:]
+        xs, ys = pose.x + side * lx * k, pose.y + side * ly * k
+        cells = [geo.cell_of(float(x), float(y)) for x, y in zip(xs, ys, strict=True)]
+        if not all(geo.inside(r, c) for r, c in cells):
+            continue
+        rr = np.array([c[0] for c in cells])
+        cc = np.array([c[1] for c in cells])
+        if (ok[rr, cc].all()
+                and (maps.dist_obj_m[rr, cc] >= min(t.path_clearance_m, obj0)).all()
+                and (maps.dist_unk_m[rr, cc] >= min(t.path_unknown_clearance_m, unk0)).all()):
+            x, y = float(xs[-1]), float(ys[-1])
+            return Decision(DecisionKind.PARALLAX, x, y, pose.z, signed_deg(pose.yaw_deg),
+                            translation_direction(pose.x, pose.y, pose.yaw, x, y,
+                                                  t.forward_half_angle_deg))
+    return hover(pose)

@@ -16,6 +16,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from monoexplore.explore.config import FrontierConfig
+from monoexplore.explore.raycast import bresenham_line
 from monoexplore.explore.targets import PlanningMaps
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -30,6 +31,8 @@ class FrontierPlan:
     path_length_m: float
     look_deg: int  # towards the unknown side of the frontier
     regions: int  # frontier regions that passed the size filter
+    far: bool = False  # a look at the frontier from afar (``far_view_m``)
+    front_cell: tuple[int, int] = (-1, -1)  # the frontier cell looked at (far looks)
 
 
 def frontier_cells(known_free: np.ndarray, unknown: np.ndarray) -> np.ndarray:
@@ -91,6 +94,8 @@ def look_towards_unknown(unknown: np.ndarray, row: int, col: int) -> int:
 def nearest_frontier(
     maps: PlanningMaps, unknown: np.ndarray, start: tuple[int, int], cfg: FrontierConfig,
     unknown_clearance_m: float = 0.0, path_unknown_clearance_m: float = 0.0,
+    far_excluded: np.ndarray | None = None, path_clearance_m: float | None = None,
+    goal_clearance_m: float | None = None,
 ) -> FrontierPlan | None:
     """The nearest (by path length) reachable cell of a large-enough frontier region.
 
@@ -98,34 +103,81 @@ def nearest_frontier(
     clearances from unknown space are measured against ``maps.dist_unk_m`` (all unknown
     space: it may hide a featureless surface). With ``unknown_clearance_m`` > 0 the goal is
     not the frontier cell itself but the nearest safe cell within ``unknown_clearance_m`` +
-    0.3 m of one, that far from the unknown (issue 11)."""
+    0.3 m of one, that far from the unknown (issue 11).
+
+    With ``far_excluded`` (a mask of frontier cells not to look at from afar again) and
+    ``cfg.far_view_m``, a goal may also be a safe cell ``far_view_m`` away from a frontier
+    cell that it sees across proven cells (no obstacle, no unknown on the line): from there
+    the level camera sees the floor at the frontier, which it cannot from next to it."""
     geo = maps.geometry
     free = (maps.known_free | maps.visited) & ~maps.obstacle
-    safe = free & (maps.dist_obj_m >= cfg.clearance_m)
+    safe = free & (maps.dist_obj_m >= (cfg.clearance_m if goal_clearance_m is None
+                                       else goal_clearance_m))
     # the path keeps the clearances, or (a drone left too close by a map change) at least the
     # ones it has now, so it can always back away (the FFC rays' rule)
-    trav = free & (maps.dist_obj_m >= min(cfg.clearance_m, maps.dist_obj_m[start]))
+    path_m = cfg.clearance_m if path_clearance_m is None else path_clearance_m
+    trav = free & (maps.dist_obj_m >= min(path_m, maps.dist_obj_m[start]))
     if path_unknown_clearance_m > 0:
         trav &= maps.dist_unk_m >= min(path_unknown_clearance_m, maps.dist_unk_m[start])
     trav[start] = True
     min_cells = math.ceil(cfg.min_frontier_size_m / geo.resolution_m - 1e-9)
     front = frontier_cells(maps.known_free, unknown) & ~maps.visited & ~maps.no_explore
     labels, n_regions = frontier_regions(front, min_cells)
-    goal = _goal_cells(labels > 0, safe & trav, maps.dist_unk_m, unknown_clearance_m,
+    near = _goal_cells(labels > 0, safe & trav, maps.dist_unk_m, unknown_clearance_m,
                        geo.resolution_m)
+    far, front_of = None, None
+    if far_excluded is not None and cfg.far_view_m:
+        lo, hi = cfg.far_view_m
+        far_front = (labels > 0) & ~far_excluded
+        if far_front.any():
+            d, front_of = ndimage.distance_transform_edt(~far_front, return_indices=True)
+            d = d * geo.resolution_m
+            far = (safe & trav & (d >= lo - 1e-9) & (d <= hi + 1e-9)
+                   & (maps.dist_unk_m >= unknown_clearance_m) & ~near)
+    goal = near if far is None else near | far
     if not goal.any():
         return None
     s = start[0] * geo.width + start[1]
     dist, pred = csgraph.dijkstra(grid_graph(trav), directed=False, indices=s,
                                   return_predecessors=True)
     dist = np.where(goal.ravel(), dist, np.inf)
-    t = int(np.argmin(dist))
-    if not np.isfinite(dist[t]):
-        return None
-    row, col = divmod(t, geo.width)
-    look = look_at_frontier(labels > 0, unknown, row, col)
-    return FrontierPlan(row, col, path_to(pred, t, geo.width), float(dist[t]) * geo.resolution_m,
-                        look, n_regions)
+    if far is None:
+        t = int(np.argmin(dist))
+        if not np.isfinite(dist[t]):
+            return None
+        row, col = divmod(t, geo.width)
+        look = look_at_frontier(labels > 0, unknown, row, col)
+        return FrontierPlan(row, col, path_to(pred, t, geo.width),
+                            float(dist[t]) * geo.resolution_m, look, n_regions)
+    see = (maps.known_free | maps.visited) & ~maps.obstacle
+    order = np.argsort(dist, kind="stable")
+    for t in order[:_MAX_CANDIDATES]:
+        t = int(t)
+        if not np.isfinite(dist[t]):
+            return None
+        row, col = divmod(t, geo.width)
+        if near[row, col]:
+            look = look_at_frontier(labels > 0, unknown, row, col)
+            return FrontierPlan(row, col, path_to(pred, t, geo.width),
+                                float(dist[t]) * geo.resolution_m, look, n_regions)
+        assert front_of is not None
+        fr, fc = int(front_of[0][row, col]), int(front_of[1][row, col])
+        if line_of_sight(see, (row, col), (fr, fc)):
+            look = round(math.degrees(math.atan2(fr - row, fc - col))) % 360
+            return FrontierPlan(row, col, path_to(pred, t, geo.width),
+                                float(dist[t]) * geo.resolution_m, look, n_regions,
+                                far=True, front_cell=(fr, fc))
+    return None
+
+
+_MAX_CANDIDATES = 400  # far-look candidates tried for a line of sight, nearest first
+
+
+def line_of_sight(see: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Every cell of the Bresenham line a -> b, ``b`` excluded (the frontier cell itself
+    borders the unknown), is in ``see``."""
+    cells = np.array(bresenham_line(a[1], a[0], b[1], b[0]), dtype=np.int64)[:-1]
+    return bool(see[cells[:, 1], cells[:, 0]].all()) if len(cells) else True
 
 
 def _goal_cells(front: np.ndarray, safe: np.ndarray, dist_unk_m: np.ndarray,

@@ -33,6 +33,44 @@ from monoexplore.messages import Header, OccupancyGrid
 UNKNOWN = -1
 
 
+def unknown_gaps(unknown: np.ndarray, obstacle: np.ndarray, width_cells: int,
+                 min_seam_cells: int = 5) -> np.ndarray:
+    """(ours, issue 11) Unknown cells in gaps at most ``width_cells`` wide between known cells.
+
+    Rays and floor points prove free space in streaks, with one-cell unknown seams between
+    them; a path clearance to *every* unknown cell turns a floor proven in streaks into a
+    maze the planner cannot cross (gen-1007: 477 reachable cells, 1205 without the seams).
+    A cell is a gap when no ``(w+1) x (w+1)`` window of unknown cells holds it (a
+    morphological opening; outside the grid counts as unknown), it does not touch an
+    obstacle cell (an obstacle's unproven rim stays unknown), and its seam (8-connected
+    such cells) has at least ``min_seam_cells`` cells: a short remnant may be the footprint
+    of a thin plain pillar whose rim rays have proven. The published grid keeps them
+    unknown; only the planner may cross them.
+    """
+    if width_cells <= 0:
+        return np.zeros_like(unknown, dtype=bool)
+    k = np.ones((width_cells + 1, width_cells + 1), np.uint8)
+    u = unknown.astype(np.uint8)
+    # an opening with the outside counted as unknown (a padded border of w + 1 cells)
+    pad = width_cells + 1
+    up = cv2.copyMakeBorder(u, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=1)
+    w = width_cells
+    # windows by their top-left cell, then each cell of a full window (erode at anchor 0,
+    # dilate at anchor w: OpenCV does not mirror a kernel, so an even one needs both anchors)
+    full = cv2.erode(up, k, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    kept = cv2.dilate(full, k, anchor=(w, w), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    kept = kept[pad:-pad, pad:-pad].astype(bool)
+    near_obstacle = cv2.dilate(obstacle.astype(np.uint8), np.ones((3, 3), np.uint8),
+                               borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    thin = (unknown & ~kept & ~near_obstacle).astype(np.uint8)
+    # a seam runs on; what is left of a thin plain pillar's footprint (r 0.15 m: 1-4 cells
+    # that no 2 x 2 window holds, once rays beside it proved its rim) does not
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(thin, connectivity=8)
+    long = stats[:, cv2.CC_STAT_AREA] >= min_seam_cells
+    long[0] = False
+    return long[labels]
+
+
 def point_counts(points_xy: np.ndarray, geo: GridGeometry) -> tuple[np.ndarray, int]:
     """Points per cell (H, W) and how many points fell outside the grid."""
     rc = geo.cells_of(points_xy)

@@ -22,12 +22,13 @@ from monoexplore.explore.decision import (
     decide_dynamic,
     decide_frontier,
     decide_look,
+    decide_parallax,
     hover,
     signed_deg,
 )
 from monoexplore.explore.distance import DistanceMaps
 from monoexplore.explore.grid import DronePose
-from monoexplore.explore.occupancy import OccupancyMap
+from monoexplore.explore.occupancy import OccupancyMap, unknown_gaps
 from monoexplore.explore.raycast import table_for
 from monoexplore.explore.rescale import check_rescale
 from monoexplore.explore.static_strategies import StaticPlan
@@ -64,6 +65,8 @@ class Planner:
         # x, y, yaw of the camera views integrated, 0.1 m / 10 deg apart (the look-around)
         self._views: deque[tuple[float, float, float]] = deque(maxlen=20000)
         self._none_streak = 0  # "nothing" decisions in a row (look-around after a few)
+        self._far_looks = np.zeros(geo.shape, dtype=np.int16)  # far looks at each cell
+        self._parallax_due = False  # a far look was decided: a sideways step comes next
 
     # --- inputs -------------------------------------------------------------------------------
     def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
@@ -143,11 +146,13 @@ class Planner:
             occ, visited = self.occupancy, self.visited.visited
             # the drone's own trail is not unknown space: it flew there (issue 11: a start cell
             # counted as unknown let any path hug unknown space, a proven one blocked it)
-            self.distances.update(occ.obstacle, occ.unknown & ~visited,
+            hidden = occ.unknown & ~visited
+            gaps = unknown_gaps(hidden, occ.obstacle, self.config.targets.unknown_gap_cells)
+            self.distances.update(occ.obstacle, hidden & ~gaps,
                                   (occ.version, int(visited.sum())))
             cap = grid_diagonal_m(occ.geometry)
             return PlanningMaps(
-                occ.geometry, self._table, occ.obstacle.copy(), occ.known_free,
+                occ.geometry, self._table, occ.obstacle.copy(), occ.known_free | gaps,
                 self.visited.visited.copy(), self.visited.no_explore.copy(),
                 np.minimum(self.distances.obstacle_m, cap),
                 np.minimum(self.distances.unknown_m, cap),
@@ -193,6 +198,19 @@ class Planner:
             self._none_streak = 0
         return d
 
+    def _looked_from_afar(self, row: int, col: int) -> None:
+        """A far look at frontier cell (row, col): counted within 0.5 m of it."""
+        geo = self.occupancy.geometry
+        r = max(1, round(0.5 / geo.resolution_m))
+        rr, cc = np.ogrid[-r:r + 1, -r:r + 1]
+        disc = rr * rr + cc * cc <= r * r
+        r0, c0 = row - r, col - r
+        h, w = self._far_looks.shape
+        a0, b0 = max(0, r0), max(0, c0)
+        a1, b1 = min(h, r0 + 2 * r + 1), min(w, c0 + 2 * r + 1)
+        self._far_looks[a0:a1, b0:b1] += disc[a0 - r0:a1 - r0, b0 - c0:b1 - c0]
+        self._parallax_due = True
+
     def worth_looking_at(self) -> np.ndarray:
         """Unknown cells not yet looked at closely ``frontier.retire_looks`` times: frontiers
         border these; a plain wall, looked at and still unknown, stops being one."""
@@ -204,9 +222,16 @@ class Planner:
         kind = self.config.strategy
         if kind is StrategyKind.DYNAMIC:
             maps = self.maps()
+            if self._parallax_due:  # the step after a far look (then plan as usual)
+                self._parallax_due = False
+                d = decide_parallax(maps, p, self.config)
+                if d.is_action:
+                    return d
             d = decide_dynamic(maps, p, self.config)
             if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
-                d = decide_frontier(maps, self.worth_looking_at(), p, self.config)
+                d = decide_frontier(maps, self.worth_looking_at(), p, self.config,
+                                    self._far_looks >= self.config.frontier.max_far_looks,
+                                    self._looked_from_afar)
             if d.kind is DecisionKind.NONE and self.config.targets.frontier_fallback:
                 d = self._look_around(p)
             else:

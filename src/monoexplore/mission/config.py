@@ -85,8 +85,11 @@ class MissionParams:
     # the gyro and optical flow -- no translation -- then holds and excites vertically
     # (SCALE_RECOVERY) so that the SLAM relocalises or starts a map on what it sees now;
     # not tracking a trusted map again blind_wait_s after the turn began: the thesis's
-    # recovery. 0 turns this off.
-    blind_wait_s: float = 20.0
+    # recovery. 0 turns this off. 12 s: in the training flights of 2026-12-18 (gen-4, 5, 8)
+    # 10 of 14 blind turns tracked again within 2-14 s (median 4.9 s); the other four never
+    # did and spent the whole 20 s that was the value before, and the recovery after them
+    # regained in ~2 s.
+    blind_wait_s: float = 12.0
     nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
     nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land
