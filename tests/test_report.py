@@ -55,7 +55,7 @@ DESIGN_KEYS = (
 )  # fmt: skip
 # Ours (docs/evaluation.md): always written, optional when reading.
 OUR_KEYS = ("collision_events", "stop_reason", "unscaled_flight_s", "peak_rss_mb",
-            "flight_realtime_factor", "ablation")
+            "flight_realtime_factor", "stage_cpu_ms_per_s", "ablation")
 WALL_HIT = {"t_s": 12.5, "position": [1.25, -0.5, 1.0], "surface": {"kind": "wall", "edge": 3},
             "mission_state": "moving", "impact_speed_mps": 0.3, "crash": False}
 
@@ -415,3 +415,13 @@ def test_figures_do_not_use_pyplot():
              for a in n.names] + [n.module for n in ast.walk(ast.parse(src.read_text()))
                                   if isinstance(n, ast.ImportFrom)]  # fmt: skip
     assert not any("pyplot" in (n or "") for n in names)
+
+
+def test_the_stage_table_round_trips_through_json(tmp_path):
+    r = make_report(stage_cpu_ms_per_s={"fusion": 120.5, "slam_tracking": 400.0, "total": 520.5})
+    write_report(r, tmp_path / "report.json")
+    back = load_report(tmp_path / "report.json")
+    assert dict(back.stage_cpu_ms_per_s) == {"fusion": 120.5, "slam_tracking": 400.0,
+                                            "total": 520.5}
+    with pytest.raises(ReportError, match=r"stage_cpu_ms_per_s\.fusion"):
+        make_report(stage_cpu_ms_per_s={"fusion": -3.0})

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any, Generic, Protocol, TypeVar
 
 from monoexplore.bus.errors import TopicError
+from monoexplore.bus.profile import CpuProfile
 from monoexplore.bus.topics import TopicRegistry, default_registry
 from monoexplore.clock import Clock, ns_to_s
 
@@ -67,6 +68,7 @@ class InProcessTransport:
         self._queue: deque[tuple[str, object]] = deque()
         self._lock = threading.Lock()
         self._dispatching = False
+        self.profile: CpuProfile | None = None  # CPU per stage of each callback (issue 13)
 
     def subscribe(self, topic: str, callback: Callback) -> Subscription:
         with self._lock:  # copy-on-write: dispatch iterates a tuple that never changes
@@ -98,9 +100,13 @@ class InProcessTransport:
                         break
                     topic, msg = self._queue.popleft()
                     callbacks = self._subs.get(topic, ())
+                prof = self.profile
                 for cb in callbacks:
                     try:
-                        cb(msg)
+                        if prof is None:
+                            cb(msg)
+                        else:
+                            prof.call(cb, msg)
                     except Exception as exc:
                         first = first or exc
         except BaseException:  # KeyboardInterrupt inside a callback: let the next publish drain
@@ -215,6 +221,14 @@ class Bus:
         self._transport: Transport = transport if transport is not None else InProcessTransport()
         self._counts = dict.fromkeys(self._types, 0)
         self._closed = False
+
+    def use_profile(self, profile: CpuProfile | None) -> bool:
+        """Time every callback into ``profile`` (:mod:`monoexplore.bus.profile`); False if the
+        transport cannot (the callbacks then run untimed)."""
+        if not hasattr(self._transport, "profile"):
+            return False
+        self._transport.profile = profile  # type: ignore[attr-defined]
+        return True
 
     def publish(self, topic: str, msg: object) -> None:
         """Deliver ``msg`` on ``topic``; the message type must be the registered one."""

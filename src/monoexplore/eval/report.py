@@ -17,6 +17,10 @@ then ``null`` = not recorded):
 * ``flight_realtime_factor``: flight seconds per wall second of the flight loop alone (what
   ``realtime_factor`` meant before 16 Dec); ``realtime_factor`` and ``wall_time_s`` count the
   whole command, start-up to the report written.
+* ``stage_cpu_ms_per_s``: CPU milliseconds per simulated second for each stage of the loop
+  (:mod:`monoexplore.bus.profile`: physics and sensors, image transport, rendering, SLAM
+  tracking, mapping and bundle adjustment, fusion, exploration, mission, control, recording,
+  station, evaluation, other) and ``total``.
 * ``ablation`` names a non-default perception or control variant such as
   ``"ground-truth perception"`` (``null`` for the real system); runs with different ablations
   are never summarised together.
@@ -188,6 +192,7 @@ class RunReport:
     unscaled_flight_s: float | None = None
     peak_rss_mb: float | None = None
     flight_realtime_factor: float | None = None
+    stage_cpu_ms_per_s: Mapping[str, float] | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
@@ -207,6 +212,8 @@ class RunReport:
         d["coverage_curve"] = [list(p) for p in self.coverage_curve]
         events = self.collision_events
         d["collision_events"] = None if events is None else [e.to_dict() for e in events]
+        st = self.stage_cpu_ms_per_s
+        d["stage_cpu_ms_per_s"] = None if st is None else dict(st)
         return d
 
     @classmethod
@@ -240,6 +247,8 @@ def _check_field(name: str, value: Any) -> Any:
     """One key's value, type- and range-checked (ints are not bools, floats are finite)."""
     if name == "coverage_curve":
         return _as_curve(name, value)
+    if name == "stage_cpu_ms_per_s":
+        return None if value is None else _as_stage_table(name, value)
     if name == "collision_events":
         return None if value is None else tuple(
             Collision.parse(f"{name}[{i}]", e) for i, e in enumerate(_as_list(name, value)))
@@ -263,6 +272,20 @@ def _check_field(name: str, value: Any) -> Any:
     if base is float:
         return _check_number(name, value, unit=name in _UNIT_INTERVAL)
     raise AssertionError(f"RunReport.{name}: no check for {hint}")  # a new key needs one
+
+
+def _as_stage_table(name: str, value: Any) -> types.MappingProxyType:
+    """Stage name -> CPU ms per simulated second (finite, >= 0), read-only."""
+    if not isinstance(value, Mapping) or not value:
+        raise ReportError(name, f"expected an object of stage -> ms per s, got {value!r}")
+    out = {}
+    for k, v in value.items():
+        _check_text(f"{name}.{k}", k)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not ok or v < 0:
+            raise ReportError(f"{name}.{k}", f"expected a number >= 0, got {v!r}")
+        out[k] = float(v)
+    return types.MappingProxyType(out)
 
 
 def _check_text(name: str, value: Any) -> str:

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from monoexplore.bus import Bus, McapRecorder
+from monoexplore.bus.profile import CpuProfile, activate
 from monoexplore.control import PidController
 from monoexplore.drone.interface import Drone
 from monoexplore.errors import ConfigError
@@ -65,6 +66,9 @@ class Mission:
         m = config.mission
         self.config, self.drone = config, drone
         self.bus = Bus(drone.clock, mission_registry())
+        self.profile = CpuProfile()  # CPU per stage (issue 13): report.stage_cpu_ms_per_s
+        self.bus.use_profile(self.profile)
+        self._profiling = False
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
         self.drone_node = DroneNode(self.bus, drone, config.faults)
         self.blank_view = BlankViewNode(self.bus, config.blank_view)
@@ -102,12 +106,26 @@ class Mission:
         return self.drone.clock.now_ns()
 
     def tick(self) -> MissionState:
-        self.drone_node.step(self.config.mission.control_period_ms * _MS)
+        p = self.profile
+        if not self._profiling:  # the thread that ticks: its image copies count too
+            activate(p)
+            self._profiling = True
+        with p.stage("physics_sensors"):  # minus the callbacks its publishes run
+            self.drone_node.step(self.config.mission.control_period_ms * _MS)
         now = self.now_ns
-        self.fusion.tick(now)
-        state = self.comm.tick(now)
-        self.control.tick(now)
+        with p.stage("fusion"):
+            self.fusion.tick(now)
+        with p.stage("mission"):
+            state = self.comm.tick(now)
+        with p.stage("control"):
+            self.control.tick(now)
         return state
+
+    def stage_cpu_ms_per_s(self) -> dict[str, float]:
+        """CPU ms per simulated second by stage so far, helper threads and worker processes
+        included (call once, at the end of the flight, before :meth:`close`)."""
+        self.profile.sample_threads_and_workers()
+        return self.profile.per_sim_second(self.now_ns * 1e-9)
 
     def estimated_xyz(self) -> np.ndarray | None:
         st = self.fusion.current(self.now_ns)
@@ -182,12 +200,14 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
         if stop.requested and not mission.comm.user_land:  # the operator's LAND, from the CLI
             mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
         mission.tick()
-        truth.sample(mission.now_ns, mission.estimated_xyz(), mission.comm.sm.state.value)
+        with mission.profile.stage("evaluation"):
+            truth.sample(mission.now_ns, mission.estimated_xyz(), mission.comm.sm.state.value)
         t = mission.comm.flight_time_s(mission.now_ns)
         if mission.comm.takeoff_ns is not None and t >= next_grid:
             next_grid += m.coverage_sample_s
             h = Header(0, mission.now_ns, "map")
-            mission.grids.append((t, mission.planner.occupancy_msg(h)))
+            with mission.profile.stage("evaluation"):
+                mission.grids.append((t, mission.planner.occupancy_msg(h)))
         if progress and time.perf_counter() - last_print > 0.5:
             last_print = time.perf_counter()
             _progress(mission, wall0)
@@ -241,6 +261,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     wall, failure = 0.0, None
     record: RunRecord | None = None
     error: BaseException | None = None
+    stage_cpu: dict[str, float] | None = None
     config_yaml = mission_config_yaml(cfg)
     atomic_write(out / "config.yaml", config_yaml)  # what replay and a re-run use
     meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy,
@@ -263,6 +284,8 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
             rec.add_attachment("camera_info.yaml", info.encode(), "application/yaml", 0)
             try:
                 fly(mission, stop, truth, progress, wall0)
+                with contextlib.suppress(Exception):  # a measurement: never fails the run
+                    stage_cpu = mission.stage_cpu_ms_per_s()  # recorder thread still alive
             except Exception:
                 failure = _emergency_landing(mission)  # a bug must not leave it flying
                 raise
@@ -271,6 +294,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                 if failure is None and mission.comm.sm.state is not MissionState.LANDED:
                     failure = _emergency_landing(mission)
         record = _record(mission, room_obj.name, seed, strategy, wall)
+        record = dataclasses.replace(record, stage_cpu_ms_per_s=stage_cpu)
     except BaseException as exc:
         error = exc
         if failure is not None:  # still leave a report (outcome aborted) behind

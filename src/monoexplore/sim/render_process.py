@@ -26,6 +26,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from monoexplore.bus.profile import stage as profile_stage
 from monoexplore.errors import MonoexploreError
 from monoexplore.geometry.camera import CameraModel
 from monoexplore.worker_process import stop_worker
@@ -107,11 +108,13 @@ class ProcessRenderer:
         return self._proc
 
     def _collect_one(self) -> None:
-        """Wait for the oldest outstanding frame and copy it out of its slot."""
+        """Wait for the oldest outstanding frame and copy it out of its slot (the copy is
+        image transport in the loop's CPU profile, the wait is not CPU)."""
         _, ticket = self._expect("done")
         if ticket != self._acked:
             raise RenderWorkerError(f"render worker out of order: {ticket} != {self._acked}")
-        self._done[ticket] = self._ring[ticket % self._slots].copy()
+        with profile_stage("image_transport"):
+            self._done[ticket] = self._ring[ticket % self._slots].copy()
         self._acked += 1
 
     # --- the Renderer API ----------------------------------------------------------------
