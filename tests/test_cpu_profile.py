@@ -78,3 +78,35 @@ def test_the_report_keeps_the_stage_table_and_refuses_bad_values() -> None:
     for bad in ({}, {"fusion": -1.0}, {"fusion": float("nan")}, {"fusion": True}, [1.0]):
         with pytest.raises(ReportError):
             _as_stage_table("stage_cpu_ms_per_s", bad)
+
+
+def test_stage_table_lists_largest_first_with_shares() -> None:
+    from monoexplore.bench.loop import stage_table
+
+    t = stage_table({"fusion": 100.0, "slam_tracking": 300.0, "station": 0.0, "total": 400.0})
+    lines = t.splitlines()
+    assert lines[2] == "| slam_tracking | 300.0 | 75 % |"
+    assert lines[3] == "| fusion | 100.0 | 25 % |"
+    assert lines[-1] == "| **total** | **400.0** | 100 % |"
+
+
+def test_bench_loop_measures_every_busy_stage_of_a_short_scripted_flight(tmp_path) -> None:
+    """The real loop for a few seconds: the tracker, the renderer (a worker process, read
+    from /proc), the drone step, fusion and the recorder all show CPU; total = the sum."""
+    import json
+
+    from monoexplore.cli import main
+
+    if not os.path.exists("/proc/self/task"):
+        pytest.skip("no /proc on this system")
+    out = tmp_path / "loop.json"
+    assert main(["bench", "loop", "--room", "airlab", "--seconds", "4", "--quiet",
+                 "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    st = r["stage_cpu_ms_per_s"]
+    for busy in ("slam_tracking", "rendering", "physics_sensors", "fusion", "recording"):
+        assert st[busy] > 0.0, busy
+    assert st["station"] == 0.0  # no station in this run
+    assert abs(st["total"] - sum(v for k, v in st.items() if k != "total")) < 0.05
+    assert r["strategy"] == "star" and r["flight_time_s"] > 0
+    assert r["table"].startswith("| stage |")

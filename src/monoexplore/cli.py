@@ -243,6 +243,22 @@ def _nonnegative_int(text: str) -> int:
     return int(text)
 
 
+def cmd_bench_loop(args: argparse.Namespace) -> int:
+    from monoexplore.bench.loop import bench_loop
+    from monoexplore.mission.config import load_mission_config
+
+    cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
+    if args.out is not None:
+        _out_dir(args.out, args.force)
+    result = bench_loop(args.room, args.seconds, args.json, seed=args.seed, out=args.out,
+                        config=cfg, progress=not args.quiet, started_s=_STARTED_S)
+    table = result.pop("table")
+    _print_json(result)
+    if table:
+        print(table)
+    return 0
+
+
 def cmd_bench_explore(args: argparse.Namespace) -> int:
     from monoexplore.bench.explore import GridInterrupted, bench_explore
     from monoexplore.errors import ConfigError
@@ -406,6 +422,19 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--config", default=None, metavar="FILE",
                    help=CONFIG_HELP + "; its slam part is benchmarked")
     b.set_defaults(func=cmd_bench_slam)
+
+    b = bsub.add_parser("loop", help="CPU per stage of the whole mission loop on a scripted "
+                        "flight")
+    b.add_argument("--room", default="airlab", help=room_help)
+    b.add_argument("--seconds", type=_positive_float, default=60.0,
+                   help="flight time of the scripted (star) mission")
+    b.add_argument("--seed", type=_nonnegative_int, default=1)
+    b.add_argument("--json", default=None, help="write the result here")
+    b.add_argument("--out", default=None, help="keep the run folder here (default: none kept)")
+    b.add_argument("--force", action="store_true", help="write over a run folder that holds files")
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    b.add_argument("--quiet", action="store_true", help="no progress line")
+    b.set_defaults(func=cmd_bench_loop)
 
     b = bsub.add_parser("explore", help="missions over rooms x strategies x seeds")
     b.add_argument("--rooms", default="airlab",
