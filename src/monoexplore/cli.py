@@ -179,6 +179,31 @@ def cmd_explore(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    import math
+    from pathlib import Path
+
+    from monoexplore.errors import CalibrationError
+    from monoexplore.geometry.calibrate import calibrate, images_in, parse_board, video_frames
+
+    board = parse_board(args.board)
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise CalibrationError(f"--out {out} exists (--force writes over it)")
+    if not out.parent.is_dir():
+        raise CalibrationError(f"--out {out}: no folder {out.parent}")
+    views = images_in(args.images) if args.images else video_frames(args.video, args.every)
+    result = calibrate(views, board, args.square, min_views=args.min_views)
+    result.camera.save_yaml(out)
+    c = result.camera
+    _print_json({"out": str(out), "width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy,
+                 "cx": c.cx, "cy": c.cy, "distortion": [float(v) for v in c.dist],
+                 "horizontal_fov_deg": round(math.degrees(c.horizontal_fov_rad()), 2),
+                 "rms_px": round(result.rms_px, 4), "views_used": result.views_used,
+                 "views_skipped": result.views_skipped})
+    return 0
+
+
 def cmd_config_show(args: argparse.Namespace) -> int:
     from monoexplore.mission.config import load_mission_config, mission_config_yaml
 
@@ -235,6 +260,12 @@ def _positive_float(text: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return v
+
+
+def _positive_int(text: str) -> int:
+    if not text.isascii() or not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return int(text)
 
 
 def _nonnegative_int(text: str) -> int:
@@ -359,6 +390,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
     s.add_argument("--force", action="store_true", help="write over a run folder that holds files")
     s.set_defaults(func=cmd_explore)
+
+    s = sub.add_parser("calibrate", help="camera intrinsics and distortion from chessboard "
+                       "views (ROS camera_info YAML)")
+    src = s.add_mutually_exclusive_group(required=True)
+    src.add_argument("--images", default=None, metavar="DIR", help="a folder of images")
+    src.add_argument("--video", default=None, metavar="FILE", help="a video file")
+    s.add_argument("--every", type=_positive_int, default=10,
+                   help="with --video: use every N-th frame")
+    s.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    s.add_argument("--square", type=_positive_float, required=True, metavar="M",
+                   help="square side in metres")
+    s.add_argument("--min-views", type=_positive_int, default=5)
+    s.add_argument("--out", required=True, help="camera.yaml to write")
+    s.add_argument("--force", action="store_true", help="write over an existing file")
+    s.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("config", help="the configuration tree")
     csub = s.add_subparsers(dest="config_cmd", required=True)
