@@ -15,22 +15,28 @@ from monoexplore.slam.se3 import scaled_motion
 
 
 def image_shift(sbi_from: np.ndarray, sbi_to: np.ndarray, size: tuple[int, int],
-                full_width: int) -> tuple[np.ndarray, float]:
+                full_size: tuple[int, int]) -> tuple[np.ndarray, float]:
     """Level-0 pixel shift (2,) moving the first small image onto the second, by phase
-    correlation, and the correlation's response (0-1, how peaked it is)."""
+    correlation, and the correlation's response (0-1, how peaked it is). ``size`` and
+    ``full_size`` are (width, height) of the small and the full image: each axis is scaled
+    by its own ratio (the small image need not have the full image's aspect: 64 x 36 of a
+    4:3 frame is squeezed vertically by a third)."""
     w, h = size
+    fw, fh = full_size
     a = sbi_from.reshape(h, w).astype(np.float64)
     b = sbi_to.reshape(h, w).astype(np.float64)
     (dx, dy), response = cv2.phaseCorrelate(a, b, cv2.createHanningWindow((w, h), cv2.CV_64F))
-    return np.array([dx, dy]) * (full_width / w), float(response)
+    return np.array([dx * (fw / w), dy * (fh / h)]), float(response)
 
 
-def rotation_from_shift(shift_px: np.ndarray, focal_px: float) -> np.ndarray:
+def rotation_from_shift(shift_px: np.ndarray, focal_px: float,
+                        focal_y_px: float | None = None) -> np.ndarray:
     """Camera rotation R (new <- old camera) that moves the image centre by ``shift_px``: a
-    turn by theta about the camera's y axis moves it by f tan(theta) to the right, a turn by
-    phi about x moves it by f tan(phi) up."""
+    turn by theta about the camera's y axis moves it by fx tan(theta) to the right, a turn by
+    phi about x moves it by fy tan(phi) up (``focal_y_px`` default: ``focal_px``)."""
+    fy = focal_px if focal_y_px is None else focal_y_px
     theta = math.atan2(float(shift_px[0]), focal_px)
-    phi = -math.atan2(float(shift_px[1]), focal_px)
+    phi = -math.atan2(float(shift_px[1]), fy)
     return rot_y(theta) @ rot_x(phi)
 
 

@@ -30,6 +30,10 @@ class PinholeCamera:
         return float(self.K[0, 0])
 
     @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
     def K_inv(self) -> np.ndarray:
         return np.linalg.inv(self.K)
 

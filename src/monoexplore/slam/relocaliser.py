@@ -71,7 +71,8 @@ class Relocaliser:
         known = np.flatnonzero(view.ids[pos] == kf.obs_pid)  # points still in the map
         step = max(1, len(known) // self.cfg.reloc_max_points)
         known = known[::step]  # a spread subset keeps the cost per frame low
-        shift, _ = image_shift(kf.sbi, sbi, self.cfg.sbi_size_px, self.cam.width)
+        shift, _ = image_shift(kf.sbi, sbi, self.cfg.sbi_size_px,
+                                  (self.cam.width, self.cam.height))
         px, ok = track_lk(kf.levels[0], frame.grey, kf.obs_px[known], 1.5, shift)
         if ok.sum() < self.cfg.reloc_min_inliers:
             return None

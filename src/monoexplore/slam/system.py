@@ -215,9 +215,10 @@ class Slam:
         c = self.config
         R_img = None
         if c.use_rotation_estimator and self._sbi is not None:
-            shift, response = image_shift(self._sbi, sbi, c.sbi_size_px, self.camera.width)
+            shift, response = image_shift(self._sbi, sbi, c.sbi_size_px,
+                                          (self.camera.width, self.camera.height))
             if response >= c.rotation_estimator_min_response:
-                R_img = rotation_from_shift(shift, self.camera.fx)
+                R_img = rotation_from_shift(shift, self.camera.fx, self.camera.fy)
         return predict_pose(self._T, self._velocity, c.motion_decay, R_img)
 
     def _bad_frame(self) -> Outcome:
