@@ -4,6 +4,9 @@ report field."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -67,7 +70,19 @@ def test_proc_readings_of_this_process_and_its_workers() -> None:
     ns = prof._proc_cpu_ns("/proc/self/stat")
     assert ns is not None and ns >= 0
     assert prof._proc_cpu_ns("/proc/self/no-such-file") is None
-    assert child_workers() == {}  # the test process starts no worker
+    # a child whose command line names the render server counts as the render worker
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)",
+                              "monoexplore.sim.render_server"])
+    try:
+        for _ in range(50):  # the child's command line appears once it has exec'd
+            if child_workers().get("rendering") == child.pid:
+                break
+            time.sleep(0.1)
+        assert child_workers().get("rendering") == child.pid
+        assert prof._proc_cpu_ns(f"/proc/{child.pid}/stat") is not None
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_the_report_keeps_the_stage_table_and_refuses_bad_values() -> None:
