@@ -12,7 +12,8 @@ Three sources, so that nothing is counted twice:
   ``/proc/<pid>/stat``.
 
 ``stage_cpu_ms_per_s`` = CPU milliseconds per simulated second for each stage. A thread or
-process the system cannot read (no ``/proc``) is left out and named in ``unmeasured``.
+process the system cannot read (no ``/proc``) is left out; :meth:`CpuProfile.
+sample_threads_and_workers` returns its name.
 """
 
 from __future__ import annotations

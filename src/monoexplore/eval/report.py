@@ -278,13 +278,8 @@ def _as_stage_table(name: str, value: Any) -> types.MappingProxyType:
     """Stage name -> CPU ms per simulated second (finite, >= 0), read-only."""
     if not isinstance(value, Mapping) or not value:
         raise ReportError(name, f"expected an object of stage -> ms per s, got {value!r}")
-    out = {}
-    for k, v in value.items():
-        _check_text(f"{name}.{k}", k)
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-        if not ok or v < 0:
-            raise ReportError(f"{name}.{k}", f"expected a number >= 0, got {v!r}")
-        out[k] = float(v)
+    out = {_check_text(f"{name}.{k}", k): _check_number(f"{name}.{k}", v, unit=False)
+           for k, v in value.items()}
     return types.MappingProxyType(out)
 
 

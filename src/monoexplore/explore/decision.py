@@ -192,11 +192,9 @@ def decide_parallax(maps: PlanningMaps, pose: DronePose, cfg: ExploreConfig) -> 
     for side in (1.0, -1.0):
         k = np.linspace(0.0, step, n + 1)[1:]
         xs, ys = pose.x + side * lx * k, pose.y + side * ly * k
-        cells = [geo.cell_of(float(x), float(y)) for x, y in zip(xs, ys, strict=True)]
-        if not all(geo.inside(r, c) for r, c in cells):
+        rr, cc = geo.cells_of(np.column_stack([xs, ys])).T
+        if not geo.inside(rr, cc).all():
             continue
-        rr = np.array([c[0] for c in cells])
-        cc = np.array([c[1] for c in cells])
         if (ok[rr, cc].all()
                 and (maps.dist_obj_m[rr, cc] >= min(t.path_clearance_m, obj0)).all()
                 and (maps.dist_unk_m[rr, cc] >= min(t.path_unknown_clearance_m, unk0)).all()):

@@ -141,14 +141,16 @@ def nearest_frontier(
     dist, pred = csgraph.dijkstra(grid_graph(trav), directed=False, indices=s,
                                   return_predecessors=True)
     dist = np.where(goal.ravel(), dist, np.inf)
+
+    def near_plan(t: int) -> FrontierPlan:
+        row, col = divmod(t, geo.width)
+        return FrontierPlan(row, col, path_to(pred, t, geo.width),
+                            float(dist[t]) * geo.resolution_m,
+                            look_at_frontier(labels > 0, unknown, row, col), n_regions)
+
     if far is None:
         t = int(np.argmin(dist))
-        if not np.isfinite(dist[t]):
-            return None
-        row, col = divmod(t, geo.width)
-        look = look_at_frontier(labels > 0, unknown, row, col)
-        return FrontierPlan(row, col, path_to(pred, t, geo.width),
-                            float(dist[t]) * geo.resolution_m, look, n_regions)
+        return near_plan(t) if np.isfinite(dist[t]) else None
     see = (maps.known_free | maps.visited) & ~maps.obstacle
     order = np.argsort(dist, kind="stable")
     for t in order[:_MAX_CANDIDATES]:
@@ -157,9 +159,7 @@ def nearest_frontier(
             return None
         row, col = divmod(t, geo.width)
         if near[row, col]:
-            look = look_at_frontier(labels > 0, unknown, row, col)
-            return FrontierPlan(row, col, path_to(pred, t, geo.width),
-                                float(dist[t]) * geo.resolution_m, look, n_regions)
+            return near_plan(t)
         assert front_of is not None
         fr, fc = int(front_of[0][row, col]), int(front_of[1][row, col])
         if line_of_sight(see, (row, col), (fr, fc)):

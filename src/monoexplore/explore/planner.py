@@ -67,6 +67,9 @@ class Planner:
         self._none_streak = 0  # "nothing" decisions in a row (look-around after a few)
         self._far_looks = np.zeros(geo.shape, dtype=np.int16)  # far looks at each cell
         self._parallax_due = False  # a far look was decided: a sideways step comes next
+        # unknown seams the planner crosses, and the unknown space left, per map version
+        self._gaps_version: tuple[int, int] | None = None
+        self._gaps = self._hidden = np.zeros(geo.shape, dtype=bool)
 
     # --- inputs -------------------------------------------------------------------------------
     def update(self, cloud: CloudLike | None = None, pose: PoseLike | None = None,
@@ -146,10 +149,15 @@ class Planner:
             occ, visited = self.occupancy, self.visited.visited
             # the drone's own trail is not unknown space: it flew there (issue 11: a start cell
             # counted as unknown let any path hug unknown space, a proven one blocked it)
-            hidden = occ.unknown & ~visited
-            gaps = unknown_gaps(hidden, occ.obstacle, self.config.targets.unknown_gap_cells)
-            self.distances.update(occ.obstacle, hidden & ~gaps,
-                                  (occ.version, int(visited.sum())))
+            version = (occ.version, int(visited.sum()))
+            if self._gaps_version != version:  # the seams change only with the map
+                hidden = occ.unknown & ~visited
+                self._gaps = unknown_gaps(hidden, occ.obstacle,
+                                          self.config.targets.unknown_gap_cells)
+                self._hidden = hidden & ~self._gaps
+                self._gaps_version = version
+            gaps = self._gaps
+            self.distances.update(occ.obstacle, self._hidden, version)
             cap = grid_diagonal_m(occ.geometry)
             return PlanningMaps(
                 occ.geometry, self._table, occ.obstacle.copy(), occ.known_free | gaps,
