@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from monoexplore.explore.config import ExploreConfig, FrontierConfig
 from monoexplore.explore.decision import DecisionKind, decide_frontier
 from monoexplore.explore.frontier import (
+    FrontierPlan,
     frontier_cells,
     frontier_regions,
     line_of_sight,
@@ -147,24 +148,63 @@ def test_a_far_look_needs_a_line_of_sight_across_proven_cells() -> None:
 
 
 def test_the_dynamic_fallback_counts_far_looks_per_place() -> None:
+    from monoexplore.explore.planner import far_look_cover
+
     obstacle, unknown, pose = _wall_strip_scene()
     maps = planning_maps(GEO, obstacle, unknown)
     cfg = ExploreConfig()
     looks = np.zeros(GEO.shape, dtype=np.int16)
-    told: list[tuple[int, int]] = []
+    told: list[FrontierPlan] = []
 
-    def count(r: int, c: int) -> None:
-        told.append((r, c))
-        looks[max(0, r - 5):r + 6, max(0, c - 5):c + 6] += 1
+    def count(plan: FrontierPlan) -> None:
+        told.append(plan)
+        looks[...] += far_look_cover(GEO, plan, cfg)
 
     for _ in range(2):
         d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
         assert d.kind is DecisionKind.FRONTIER
-    assert len(told) == 2 and told[0] == told[1]  # the same place twice ...
+    assert len(told) == 2 and told[0].front_cell == told[1].front_cell  # one place twice ...
     d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
-    assert d.kind is DecisionKind.FRONTIER and told[2] != told[0]  # ... then elsewhere
+    assert d.kind is DecisionKind.FRONTIER and told[2].front_cell != told[0].front_cell
+    # ... then a place the first two looks did not cover, from another cell
+    first = far_look_cover(GEO, told[0], cfg)
+    assert not first[told[2].front_cell]
+    assert (told[2].row, told[2].col) != (told[0].row, told[0].col)
 
 
+def test_far_looks_from_one_cell_are_bounded() -> None:
+    """The airlab regression of 2026-12-18: a long frontier strip was looked at place by
+    place from the same cell. Looks from any one goal cell stay within max_far_looks."""
+    from collections import Counter
+
+    from monoexplore.explore.planner import far_look_cover
+
+    obstacle, unknown, pose = _wall_strip_scene()
+    maps = planning_maps(GEO, obstacle, unknown)
+    cfg = ExploreConfig()
+    looks = np.zeros(GEO.shape, dtype=np.int16)
+    told: list[FrontierPlan] = []
+
+    def count(plan: FrontierPlan) -> None:
+        told.append(plan)
+        looks[...] += far_look_cover(GEO, plan, cfg)
+
+    for _ in range(30):
+        d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
+        if d.kind is not DecisionKind.FRONTIER:
+            break
+    per_cell = Counter((p.row, p.col) for p in told)
+    assert told and max(per_cell.values()) <= cfg.frontier.max_far_looks
+    assert len(told) < 30  # the strip (8 m) runs out of uncovered places
+
+
+def test_view_cone_exact_cells() -> None:
+    from monoexplore.explore.frontier import view_cone
+
+    cone = view_cone((11, 11), 5, 5, 0.0, 45.0, 3.0)  # heading +col, 90 deg wide, 3 cells
+    assert cone[5, 5] and cone[5, 8] and cone[6, 6] and cone[4, 6] and cone[7, 7]
+    assert not cone[5, 4] and not cone[7, 6] and not cone[5, 9] and not cone[8, 8]
+    assert int(cone.sum()) == 1 + 3 + 5 + 1  # the cell, then columns +1, +2, +3
 def test_after_a_far_look_the_planner_steps_sideways_at_the_heading() -> None:
     from monoexplore.explore.decision import decide_parallax
 

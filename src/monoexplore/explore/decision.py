@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monoexplore.explore.config import ExploreConfig
-from monoexplore.explore.frontier import nearest_frontier
+from monoexplore.explore.frontier import FrontierPlan, nearest_frontier
 from monoexplore.explore.grid import DronePose
 from monoexplore.explore.orientation import (
     OrientationKind,
@@ -147,11 +147,11 @@ def decide_look(view_poses: np.ndarray, pose: DronePose, radius_m: float = 0.5,
 def decide_frontier(
     maps: PlanningMaps, unknown: np.ndarray, pose: DronePose, cfg: ExploreConfig,
     far_excluded: np.ndarray | None = None,
-    on_far: Callable[[int, int], None] | None = None,
+    on_far: Callable[[FrontierPlan], None] | None = None,
 ) -> Decision:
     """Nearest-frontier baseline: go to the frontier, look towards its unknown side. With
-    ``far_excluded`` also from afar (``frontier.far_view_m``); ``on_far(row, col)`` is told
-    the frontier cell of a far look."""
+    ``far_excluded`` also from afar (``frontier.far_view_m``); ``on_far(plan)`` is told of
+    a far look (its goal cell, heading and the frontier cell looked at)."""
     start = maps.geometry.cell_of(pose.x, pose.y)
     if not maps.geometry.inside(*start):
         return hover(pose)
@@ -167,7 +167,7 @@ def decide_frontier(
     if plan is None:
         return hover(pose)
     if plan.far and on_far is not None:
-        on_far(*plan.front_cell)
+        on_far(plan)
     path = np.array([maps.geometry.centre_of(r, c) for r, c in plan.path_cells]).reshape(-1, 2)
     return _finish(maps, cfg, pose, DecisionKind.FRONTIER, plan.row, plan.col, plan.look_deg,
                    utility=-plan.path_length_m, path_xy=path)

@@ -173,6 +173,27 @@ def nearest_frontier(
 _MAX_CANDIDATES = 400  # far-look candidates tried for a line of sight, nearest first
 
 
+def view_cone(shape: tuple[int, int], row: int, col: int, heading_deg: float,
+              half_angle_deg: float, range_cells: float) -> np.ndarray:
+    """Cells within ``range_cells`` of cell (row, col) and within ``half_angle_deg`` of the
+    grid heading ``heading_deg`` (degrees of atan2(d_row, d_col), as ``look_deg``): what a
+    look from there covers, occlusion ignored. The cell itself is in it."""
+    h, w = shape
+    n = math.ceil(range_cells)
+    r0, r1 = max(row - n, 0), min(row + n + 1, h)
+    c0, c1 = max(col - n, 0), min(col + n + 1, w)
+    out = np.zeros(shape, dtype=bool)
+    if r0 >= r1 or c0 >= c1:
+        return out
+    dr = np.arange(r0, r1)[:, None] - row
+    dc = np.arange(c0, c1)[None, :] - col
+    ang = np.degrees(np.arctan2(dr, dc))
+    off = np.abs((ang - heading_deg + 180.0) % 360.0 - 180.0)
+    out[r0:r1, c0:c1] = ((dr * dr + dc * dc <= range_cells * range_cells)
+                         & ((off <= half_angle_deg + 1e-9) | ((dr == 0) & (dc == 0))))
+    return out
+
+
 def line_of_sight(see: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
     """Every cell of the Bresenham line a -> b, ``b`` excluded (the frontier cell itself
     borders the unknown), is in ``see``."""

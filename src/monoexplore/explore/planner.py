@@ -27,13 +27,14 @@ from monoexplore.explore.decision import (
     signed_deg,
 )
 from monoexplore.explore.distance import DistanceMaps
-from monoexplore.explore.grid import DronePose
+from monoexplore.explore.frontier import FrontierPlan, view_cone
+from monoexplore.explore.grid import DronePose, GridGeometry
 from monoexplore.explore.occupancy import OccupancyMap, unknown_gaps
 from monoexplore.explore.raycast import table_for
 from monoexplore.explore.rescale import check_rescale
 from monoexplore.explore.static_strategies import StaticPlan
 from monoexplore.explore.targets import PlanningMaps, grid_diagonal_m
-from monoexplore.explore.visited import VisitedMap
+from monoexplore.explore.visited import VisitedMap, disc_mask
 from monoexplore.messages import GridCells, Header, OccupancyGrid, PointCloud, PoseStamped, Strategy
 
 PoseLike = DronePose | PoseStamped
@@ -42,6 +43,19 @@ CloudLike = np.ndarray | PointCloud
 
 def as_pose(pose: PoseLike) -> DronePose:
     return pose if isinstance(pose, DronePose) else DronePose.from_pose_stamped(pose)
+
+
+def far_look_cover(geo: GridGeometry, plan: FrontierPlan, cfg: ExploreConfig) -> np.ndarray:
+    """What a far look covers, to be counted once: the camera's ``raycast.fov_deg`` cone
+    from the goal cell out to the far view's range + 0.5 m, and the cells within 0.5 m of
+    the frontier cell looked at. After ``frontier.max_far_looks`` counts a frontier cell is
+    not looked at from afar again. Counting the cone, not only the looked-at place, bounds
+    the looks from one spot (a long strip along a wall was otherwise looked at place by
+    place from the same cell: the airlab main job's regression of 2026-12-18)."""
+    reach = (max(cfg.frontier.far_view_m) + 0.5) / geo.resolution_m
+    cone = view_cone(geo.shape, plan.row, plan.col, plan.look_deg,
+                     cfg.raycast.fov_deg / 2.0, reach)
+    return cone | disc_mask(geo, np.array([geo.centre_of(*plan.front_cell)]), 0.5)
 
 
 class Planner:
@@ -166,6 +180,14 @@ class Planner:
                 np.minimum(self.distances.unknown_m, cap),
             )
 
+    def proven_free_m2(self) -> float:
+        """Floor area the map has proven free (m^2): the views' free cells and the
+        altimeter's floor readings, not the seams crossed by the planner nor the trail."""
+        with self._lock:
+            occ = self.occupancy
+            n = int((occ.known_free & ~occ.obstacle).sum())
+            return n * occ.geometry.resolution_m ** 2
+
     def plan(self, pose: PoseLike) -> Decision:
         """The next action for the configured strategy (a :class:`Decision`)."""
         p = as_pose(pose)
@@ -206,17 +228,9 @@ class Planner:
             self._none_streak = 0
         return d
 
-    def _looked_from_afar(self, row: int, col: int) -> None:
-        """A far look at frontier cell (row, col): counted within 0.5 m of it."""
-        geo = self.occupancy.geometry
-        r = max(1, round(0.5 / geo.resolution_m))
-        rr, cc = np.ogrid[-r:r + 1, -r:r + 1]
-        disc = rr * rr + cc * cc <= r * r
-        r0, c0 = row - r, col - r
-        h, w = self._far_looks.shape
-        a0, b0 = max(0, r0), max(0, c0)
-        a1, b1 = min(h, r0 + 2 * r + 1), min(w, c0 + 2 * r + 1)
-        self._far_looks[a0:a1, b0:b1] += disc[a0 - r0:a1 - r0, b0 - c0:b1 - c0]
+    def _looked_from_afar(self, plan: FrontierPlan) -> None:
+        """A far look: the cells it covers are counted once (:func:`far_look_cover`)."""
+        self._far_looks += far_look_cover(self.occupancy.geometry, plan, self.config)
         self._parallax_due = True
 
     def worth_looking_at(self) -> np.ndarray:
