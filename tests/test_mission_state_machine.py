@@ -55,6 +55,7 @@ def test_loss_goes_through_lost_then_recovering_then_hovering():
 
 @pytest.mark.parametrize(("events", "reason"), [
     ((E.INIT_DONE, E.NOTHING_TO_EXPLORE), LandingReason.COMPLETE),
+    ((E.INIT_DONE, E.NOTHING_PROVEN), LandingReason.LOST),
     ((E.INIT_DONE, E.TASK_RECEIVED, E.BATTERY_LOW), LandingReason.BATTERY),
     ((E.INIT_DONE, E.TIME_LIMIT), LandingReason.TIME_LIMIT),
     ((E.USER_LAND,), LandingReason.ABORTED),

@@ -140,11 +140,18 @@ def _status(t_ns: int, good: bool) -> Event:
         "has_pose": True, "events": []})
 
 
-def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map():
+@pytest.mark.parametrize(("detail", "reason", "stop"), [
+    ({}, LandingReason.COMPLETE, "no_reachable_frontier"),
+    ({"proven_free_m2": 12.5}, LandingReason.COMPLETE, "no_reachable_frontier"),
+    # issue 11: nothing to fly to on a map that proved ~no floor is not a finished room
+    ({"proven_free_m2": 1.5}, LandingReason.LOST, "nothing_proven_free"),
+])
+def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map(detail, reason, stop):
     """Issue 7 gap: a Start given while tracking is poor, or before any metric map, must not
     end in three 'nothing to explore' answers from the planner's still empty grid. The SLAM
     is reset at take-off (whatever it saw on the floor is dropped); the first request waits
-    for regained_frames good frames and a cloud; its empty answer does not count."""
+    for regained_frames good frames and a cloud; its empty answer does not count. The
+    landing is ``complete`` only on a map with at least ``min_proven_free_m2`` proven."""
     bus, comm, _cmds, _results = make_comm(auto_start=False)
     events, asked = [], []
     bus.subscribe("/events", lambda e: events.append(e.name))
@@ -153,7 +160,8 @@ def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map():
         if s.drone_state is DroneState.DRONE_HOVERING:
             asked.append(bus.clock.now_ns())
             bus.publish("/events", Event(Header(0, bus.clock.now_ns(), "map"),
-                                         "nothing_to_explore", {"request_seq": s.header.seq}))
+                                         "nothing_to_explore",
+                                         {"request_seq": s.header.seq, **detail}))
     bus.subscribe("/planner/strategy", planner)
     m = MissionConfig().mission
 
@@ -182,7 +190,8 @@ def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map():
     assert asked == []
     run(t_bar, 30_000, good=True)
     assert len(asked) == 1 + m.nothing_retries  # the activating answer did not count
-    assert comm.sm.state in (_S.LANDING, _S.LANDED) and comm.sm.reason is LandingReason.COMPLETE
+    assert comm.sm.state in (_S.LANDING, _S.LANDED) and comm.sm.reason is reason
+    assert comm.stop_reason == stop
     gaps_s = np.diff(asked) * 1e-9
     assert np.all(gaps_s >= m.nothing_wait_s - 1e-9)  # the map had time to grow in between
 

@@ -94,6 +94,7 @@ class CommunicationNode:
         self.takeoff_ns: int | None = None
         self.touchdown_ns: int | None = None
         self._good = self._lost = self._nothing = self._seq = 0
+        self._proven_m2 = math.inf  # floor proven free on the last "nothing" answer's map
         self._slam_state = "initialising"
         self._answer: Strategy | None = None
         self._awaiting = False
@@ -150,6 +151,7 @@ class CommunicationNode:
             # the first answer comes from a planner that had integrated no view yet (the
             # exploration node starts on the first request): it does not count to landing
             self._awaiting, self._nothing = False, self._nothing + int(self._planner_active)
+            self._proven_m2 = float(e.detail.get("proven_free_m2", math.inf))
             self._planner_active = True
             self._next_request_ns = self.bus.clock.now_ns() + int(
                 self.cfg.mission.nothing_wait_s * 1e9)
@@ -423,7 +425,10 @@ class CommunicationNode:
             self._strategy(STRATEGY_STATE[_S.MOVING], now_ns)
             return
         if self._nothing >= self.cfg.mission.nothing_retries:
-            self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
+            if self._proven_m2 < self.cfg.mission.min_proven_free_m2:
+                self._fire(_E.NOTHING_PROVEN, now_ns, proven_free_m2=round(self._proven_m2, 2))
+            else:
+                self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
         elif self._may_request(now_ns):
             self._awaiting = True
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action

@@ -92,6 +92,11 @@ class MissionParams:
     blind_wait_s: float = 12.0
     nothing_retries: int = 3  # "nothing to explore" answers in a row before landing
     nothing_wait_s: float = 2.0  # hover between such answers (lets the map grow)
+    # (ours, issue 11) those answers on a map with less floor proven free than this end the
+    # mission as lost (stop_reason nothing_proven_free), not complete: in the fresh test grid
+    # of 2026-12-18 three "complete" runs had 0.005-0.09 coverage. 4 m2: a 2 m x 2 m patch,
+    # less than the take-off area the autoInit flight looks over in any room.
+    min_proven_free_m2: float = 4.0
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land
     landing_timeout_s: float = 15.0  # give up waiting for touchdown after this
     coverage_sample_s: float = 5.0  # grid snapshots for the coverage curve (<= 10 s)
@@ -114,6 +119,9 @@ class MissionParams:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
         if self.max_flight_time_s is not None:
             _check_positive("max_flight_time_s", self.max_flight_time_s)
+        if not (math.isfinite(self.min_proven_free_m2) and self.min_proven_free_m2 >= 0):
+            raise ConfigError("mission.min_proven_free_m2 must be >= 0, got "
+                              f"{self.min_proven_free_m2}")
         if not (math.isfinite(self.blind_wait_s) and self.blind_wait_s >= 0):
             raise ConfigError(f"mission.blind_wait_s must be >= 0, got {self.blind_wait_s}")
         if self.cruise_height_m is not None:

@@ -567,8 +567,9 @@ class ExplorationNode:
         self.bus.publish("/map/occupancy", self.planner.occupancy_msg(h))
         self.bus.publish("/map/visited", self.planner.visited_msg(h))
         if d.kind is DecisionKind.NONE:
-            self.bus.publish("/events", event(self.bus, NOTHING_TO_EXPLORE,
-                                              {"request_seq": s.header.seq}))
+            self.bus.publish("/events", event(self.bus, NOTHING_TO_EXPLORE, {
+                "request_seq": s.header.seq,
+                "proven_free_m2": round(self.planner.proven_free_m2(), 2)}))
         else:
             if len(d.path_xy) > 1:  # a planned path (nearest_frontier): fly it, not a line
                 poses = tuple(PoseStamped(Header(i, h.stamp_ns, "map"), (float(x), float(y),

@@ -46,6 +46,7 @@ class MissionEvent(enum.Enum):
     TRACKING_REGAINED = "tracking_regained"
     RECOVERY_FAILED = "recovery_failed"
     NOTHING_TO_EXPLORE = "nothing_to_explore"
+    NOTHING_PROVEN = "nothing_proven"  # (ours) no target, but the map proved ~no floor free
     BATTERY_LOW = "battery_low"
     TIME_LIMIT = "time_limit"
     USER_LAND = "user_land"
@@ -76,6 +77,7 @@ _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.INITIALISING, _E.INIT_FAILED): _S.LANDING,
     (_S.HOVERING, _E.TASK_RECEIVED): _S.MOVING,
     (_S.HOVERING, _E.NOTHING_TO_EXPLORE): _S.LANDING,
+    (_S.HOVERING, _E.NOTHING_PROVEN): _S.LANDING,
     (_S.MOVING, _E.TARGET_REACHED): _S.HOVERING,
     (_S.MOVING, _E.TASK_ABANDONED): _S.HOVERING,
     (_S.HOVERING, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
@@ -104,6 +106,9 @@ TRANSITIONS: Mapping[tuple[MissionState, MissionEvent], MissionState] = MappingP
 #: the reason recorded when an event starts the landing
 LANDING_REASONS: Mapping[MissionEvent, LandingReason] = MappingProxyType({
     _E.NOTHING_TO_EXPLORE: LandingReason.COMPLETE,
+    # nothing to fly to on a map that proved (almost) no floor free is not a finished room:
+    # the drone could not see it (issue 11: "complete means what it says")
+    _E.NOTHING_PROVEN: LandingReason.LOST,
     _E.BATTERY_LOW: LandingReason.BATTERY,
     _E.TIME_LIMIT: LandingReason.TIME_LIMIT,
     _E.USER_LAND: LandingReason.ABORTED,
@@ -118,6 +123,7 @@ LANDING_REASONS: Mapping[MissionEvent, LandingReason] = MappingProxyType({
 #: than the outcome; a handler may name a finer reason, e.g. ``blind_travel_limit``)
 STOP_REASONS: Mapping[MissionEvent, str] = MappingProxyType({
     _E.NOTHING_TO_EXPLORE: "no_reachable_frontier",
+    _E.NOTHING_PROVEN: "nothing_proven_free",
     _E.BATTERY_LOW: "battery_reserve",
     _E.TIME_LIMIT: "time_limit",
     _E.USER_LAND: "operator_land",
