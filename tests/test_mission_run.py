@@ -36,7 +36,7 @@ def run(tmp_path_factory):
 
 def test_short_mission_flies_safely_and_writes_every_file(run):
     out, report = run
-    for name in ("report.json", "map.png", "coverage.png", "run.mcap"):
+    for name in ("report.json", "map.png", "coverage.png", "run.mcap", "trajectory.csv"):
         assert (out / name).stat().st_size > 0, name
     loaded = load_report(out / "report.json")  # strict: every DESIGN §4 key, valid values
     assert loaded == report
@@ -53,6 +53,27 @@ def test_short_mission_flies_safely_and_writes_every_file(run):
     # flight loop's own factor is beside it and is higher
     assert 0 < report.realtime_factor < report.flight_realtime_factor
     assert report.wall_time_s == pytest.approx(report.flight_time_s / report.realtime_factor)
+
+
+def test_trajectory_csv_holds_the_flown_and_the_estimated_path(run):
+    import numpy as np
+
+    out, report = run
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert lines[0] == "t_s,true_x,true_y,true_z,est_x,est_y,est_z,state"
+    rows = [ln.split(",") for ln in lines[1:]]
+    assert all(len(r) == 8 for r in rows)
+    flying = [r for r in rows if r[4] and float(r[0]) >= 0.0]
+    t = np.array([float(r[0]) for r in flying])
+    true = np.array([[float(v) for v in r[1:4]] for r in flying])
+    est = np.array([[float(v) for v in r[4:7]] for r in flying])
+    assert t[-1] == pytest.approx(report.flight_time_s, abs=1.0) and np.all(np.diff(t) > 0)
+    assert np.linalg.norm(true[0, :2]) < 0.3  # the map frame starts at the take-off point
+    # the path length of the true track is the report's (same samples, same frame)
+    assert float(np.linalg.norm(np.diff(true, axis=0), axis=1).sum()) == pytest.approx(
+        report.path_length_m, rel=0.3)
+    assert float(np.median(np.linalg.norm(true - est, axis=1))) < 0.5
+    assert {r[7] for r in flying} >= {"initialising", "hovering"}
 
 
 def test_state_machine_went_through_init_then_tasks_then_landing(run):

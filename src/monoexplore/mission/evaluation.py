@@ -182,7 +182,29 @@ def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> 
                     collisions_xy_map=np.array([e.position[:2] for e in events]).reshape(-1, 2))
     save_coverage_plot({f"{rec.room_name}/{rec.strategy}/{rec.seed}": report.coverage_curve},
                        out_dir / "coverage.png", ablation=rec.ablation)
+    write_trajectory_csv(truth, rec.takeoff_ns, out_dir / "trajectory.csv", rec.ablation)
     return report
+
+
+def write_trajectory_csv(truth: TruthLog, takeoff_ns: int | None, path: Path,
+                         ablation: str | None = None) -> None:
+    """The flown (true) and the estimated position at every control tick, in the map frame,
+    with the mission state: ``t_s`` (flight time; before take-off negative), ``true_x, true_y,
+    true_z``, ``est_x, est_y, est_z`` (empty without an estimate), ``state``. Evaluation side:
+    for ATE and divergence analyses (scripts/tuning/pose_odometry.py --truth)."""
+    t0 = takeoff_ns if takeoff_ns is not None else (truth.t_ns[0] if truth.t_ns else 0)
+    true_map = (world_to_map_xyz(np.array(truth.xyz), truth.takeoff_xy, truth.takeoff_yaw)
+                if truth.xyz else np.zeros((0, 3)))
+    tmp = path.with_suffix(".csv.part")
+    with tmp.open("w", encoding="utf-8") as f:
+        if ablation:
+            f.write(f"# ABLATION: {ablation}\n")
+        f.write("t_s,true_x,true_y,true_z,est_x,est_y,est_z,state\n")
+        for t, xyz, est, st in zip(truth.t_ns, true_map, truth.est, truth.states, strict=True):
+            e = ",,," if est is None else ",".join(f"{v:.4f}" for v in est[:3]) + ","
+            f.write(f"{(t - t0) * 1e-9:.3f},{xyz[0]:.4f},{xyz[1]:.4f},{xyz[2]:.4f},"
+                    f"{e}{st or ''}\n")
+    tmp.replace(path)
 
 
 def peak_rss_mb() -> float | None:
