@@ -11,6 +11,7 @@ import numpy as np
 from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import AutoInit, SlamStatus, StepStatus, Waypoint
 from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
+from monoexplore.fusion.types import FusionEvent
 from monoexplore.messages import (
     CmdVel,
     Direction,
@@ -35,6 +36,7 @@ from monoexplore.mission.commands import (
     operator_phase,
 )
 from monoexplore.mission.config import MissionConfig
+from monoexplore.mission.consistency import PoseOdometryCheck
 from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase
 from monoexplore.mission.nodes import (
     BLANK_VIEW_CONFLICT,
@@ -60,6 +62,9 @@ from monoexplore.mission.state_machine import (
 from monoexplore.mission.tasks import WaypointSequence, task_waypoints, yaw_steps
 
 _E, _S = MissionEvent, MissionState
+#: fusion events after which the fused pose may jump by metres (not an inconsistency)
+_POSE_JUMPS = frozenset({FusionEvent.ALIGNED, FusionEvent.RESCALE, FusionEvent.MAP_RESET})
+POSE_INCONSISTENT_EVENT = "pose_inconsistent"
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
 
 
@@ -117,6 +122,9 @@ class CommunicationNode:
         self.blind_turns = self.blind_turns_regained = 0
         self._map_contradicted = False  # the camera saw a plain surface where the map is free
         self._planner_active = False  # the exploration node answered once (see _may_request)
+        # (ours, issue 11) the fused pose against the navdata odometry while flying on the map
+        self.consistency = PoseOdometryCheck(config.consistency)
+        self.pose_inconsistencies = 0
         bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/drone/navdata", self._on_nav)
         bus.subscribe("/slam/status", self._on_status)
@@ -136,6 +144,7 @@ class CommunicationNode:
 
     def _on_nav(self, n: Navdata) -> None:
         t = n.header.stamp_ns
+        self.consistency.on_nav(t, n.vx_mps, n.vy_mps, n.yaw_rad)
         if self._nav_t is not None and t > self._nav_t and math.isfinite(n.vx_mps + n.vy_mps):
             self.odometry_m += math.hypot(n.vx_mps, n.vy_mps) * (t - self._nav_t) * 1e-9
         self._nav_t = t
@@ -145,6 +154,8 @@ class CommunicationNode:
             self._answer, self._awaiting, self._planner_active = s, False, True
 
     def _on_event(self, e: Event) -> None:
+        if e.name in _POSE_JUMPS:  # the fused pose may jump here legitimately
+            self.consistency.reset()
         if e.name == BLANK_VIEW_CONFLICT:
             self._map_contradicted = self.sm.state is _S.MOVING
         if e.name == NOTHING_TO_EXPLORE and self._awaiting:
@@ -292,6 +303,7 @@ class CommunicationNode:
             self.request(OperatorCommand.START, CommandSource.AUTO)
         self._count_unscaled(now_ns)
         self._safety(now_ns)
+        self._check_consistency(now_ns)
         handler = {_S.INITIALISING: self._initialising, _S.REINITIALISING: self._initialising,
                    _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
@@ -300,6 +312,33 @@ class CommunicationNode:
         if handler is not None:
             handler(now_ns)
         return self.sm.state
+
+    def _check_consistency(self, now_ns: int) -> None:
+        """(ours, issue 11) While the mission flies on the map (HOVERING, MOVING), the fused
+        pose must move as the navdata odometry says (:mod:`.consistency`). When it does not,
+        the SLAM is tracking the wrong thing: the task is dropped (its target marked, as for
+        a tracking loss), the map is not flown on again -- a new one is started in the air
+        (REINIT_STARTED, within ``mission.max_reinits``; the x, y hold is on navdata odometry
+        until its scale is trusted) or the drone lands (POSE_INCONSISTENT, outcome lost)."""
+        if self.sm.state not in (_S.HOVERING, _S.MOVING):
+            self.consistency.reset()
+            return
+        st = self.fusion.current(now_ns)
+        self.consistency.on_pose(now_ns, float(st.position[0]), float(st.position[1]),
+                                 float(st.yaw))
+        if not self.consistency.update(now_ns):
+            return
+        c = self.consistency
+        detail = {"residual_m": round(float(c.last_residual or 0.0), 3),
+                  "odometry_m": round(c.last_travel_m, 3),
+                  "window_s": c.config.window_s}
+        self.pose_inconsistencies += 1
+        self.bus.publish("/events", event(self.bus, POSE_INCONSISTENT_EVENT, detail))
+        if self.task is not None:  # never sent to that target through that view again
+            g = self.task.goal
+            self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
+        self.consistency.reset()
+        self._reinit_or(_E.POSE_INCONSISTENT, now_ns, **detail)
 
     def scale_ok(self, now_ns: int) -> bool:
         """The fused map has a trusted metric scale (alignment + converged scale)."""

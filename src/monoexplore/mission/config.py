@@ -23,6 +23,7 @@ from monoexplore.explore.blank_view import BlankViewConfig
 from monoexplore.explore.config import ExploreConfig
 from monoexplore.explore.floor_view import FloorViewConfig
 from monoexplore.fusion.config import DelayConfig, FusionConfig, MotionModelParams
+from monoexplore.mission.consistency import ConsistencyConfig
 from monoexplore.mission.scale_recovery import ScaleRecoveryConfig
 from monoexplore.slam.config import SlamConfig
 
@@ -159,6 +160,7 @@ class MissionConfig:
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
     scale_recovery: ScaleRecoveryConfig = field(default_factory=ScaleRecoveryConfig)
+    consistency: ConsistencyConfig = field(default_factory=ConsistencyConfig)
     blank_view: BlankViewConfig = field(default_factory=BlankViewConfig)
     floor_view: FloorViewConfig = field(default_factory=FloorViewConfig)
     recorder: RecorderConfig = field(default_factory=lambda: RecorderConfig(

@@ -56,6 +56,7 @@ class MissionEvent(enum.Enum):
     SCALE_RECOVERED = "scale_recovered"
     SCALE_RECOVERY_FAILED = "scale_recovery_failed"
     REINIT_STARTED = "reinit_started"  # (ours) a failed recovery starts a new map in the air
+    POSE_INCONSISTENT = "pose_inconsistent"  # (ours) fused pose vs navdata odometry: land
 
 
 class LandingReason(enum.Enum):
@@ -93,6 +94,11 @@ _TABLE: dict[tuple[MissionState, MissionEvent], MissionState] = {
     (_S.SCALE_RECOVERY, _E.TRACKING_LOST): _S.PTAM_TRACKING_LOST,
     (_S.PTAM_TRACKING_RECOVERING, _E.REINIT_STARTED): _S.REINITIALISING,
     (_S.SCALE_RECOVERY, _E.REINIT_STARTED): _S.REINITIALISING,
+    # (ours, issue 11) the fused pose parted from the navdata odometry: a new map, or land
+    (_S.HOVERING, _E.REINIT_STARTED): _S.REINITIALISING,
+    (_S.MOVING, _E.REINIT_STARTED): _S.REINITIALISING,
+    (_S.HOVERING, _E.POSE_INCONSISTENT): _S.LANDING,
+    (_S.MOVING, _E.POSE_INCONSISTENT): _S.LANDING,
     (_S.REINITIALISING, _E.INIT_DONE): _S.HOVERING,
     (_S.REINITIALISING, _E.INIT_FAILED): _S.LANDING,
 }
@@ -116,6 +122,7 @@ LANDING_REASONS: Mapping[MissionEvent, LandingReason] = MappingProxyType({
     _E.RECOVERY_FAILED: LandingReason.LOST,
     _E.SENSORS_STALE: LandingReason.LOST,
     _E.SCALE_RECOVERY_FAILED: LandingReason.LOST,
+    _E.POSE_INCONSISTENT: LandingReason.LOST,
     _E.TOUCHDOWN: LandingReason.BATTERY,  # touchdown while flying: the firmware's forced landing
 })
 
@@ -131,6 +138,7 @@ STOP_REASONS: Mapping[MissionEvent, str] = MappingProxyType({
     _E.RECOVERY_FAILED: "tracking_recovery_failed",
     _E.SENSORS_STALE: "navdata_stale",
     _E.SCALE_RECOVERY_FAILED: "scale_recovery_failed",
+    _E.POSE_INCONSISTENT: "pose_inconsistent",
     _E.TOUCHDOWN: "touchdown_while_flying",
 })
 

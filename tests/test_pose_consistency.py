@@ -1,0 +1,143 @@
+"""(issue 11) The fused pose against the navdata odometry: a SLAM that tracks the wrong thing
+(a pose stuck while the drone flies on) is noticed, and the mission stops flying on that map."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from monoexplore.errors import ConfigError
+from monoexplore.messages import Event, FlightState, Header, Image, Navdata
+from monoexplore.mission.consistency import ConsistencyConfig, PoseOdometryCheck
+from monoexplore.mission.state_machine import LandingReason, MissionState
+from test_scale_recovery import _comm, _good_frames
+
+MS = 1_000_000
+
+
+def _fly(check: PoseOdometryCheck, seconds: float, v_head: tuple[float, float],
+         nav_yaw: float, map_yaw: float, pose_moves: bool = True, t0: int = 0,
+         xy0: tuple[float, float] = (0.0, 0.0)) -> list[tuple[int, bool]]:
+    """Navdata at 200 Hz with velocities ``v_head`` (heading frame) and gyro yaw ``nav_yaw``;
+    the fused pose at 50 Hz in a map frame whose yaw is ``map_yaw`` (the drone's true
+    heading in the map); ``pose_moves`` False: the fused pose stays put (a stuck SLAM)."""
+    c, s = math.cos(map_yaw), math.sin(map_yaw)
+    v_map = (c * v_head[0] - s * v_head[1], s * v_head[0] + c * v_head[1])
+    out = []
+    for k in range(1, int(seconds * 200) + 1):
+        t = t0 + k * 5 * MS
+        check.on_nav(t, v_head[0], v_head[1], nav_yaw)
+        if k % 4 == 0:
+            dt = (t - t0) * 1e-9 if pose_moves else 0.0
+            check.on_pose(t, xy0[0] + v_map[0] * dt, xy0[1] + v_map[1] * dt, map_yaw)
+            out.append((t, check.update(t)))
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(vx=st.floats(-0.6, 0.6), vy=st.floats(-0.6, 0.6), nav_yaw=st.floats(-3.1, 3.1),
+       map_yaw=st.floats(-3.1, 3.1))
+def test_a_pose_that_moves_as_the_odometry_says_is_consistent(vx, vy, nav_yaw, map_yaw):
+    check = PoseOdometryCheck()
+    ticks = _fly(check, 6.0, (vx, vy), nav_yaw, map_yaw)
+    assert not any(tripped for _, tripped in ticks)
+    assert check.last_residual is not None and check.last_residual < 1e-3
+    assert check.last_travel_m == pytest.approx(3.0 * math.hypot(vx, vy), abs=0.01)
+
+
+def test_a_stuck_pose_while_the_drone_flies_on_trips_after_the_window_and_the_hold():
+    cfg = ConsistencyConfig(window_s=3.0, max_residual_m=0.45, relative=0.2, hold_s=1.0)
+    check = PoseOdometryCheck(cfg)
+    ticks = _fly(check, 6.0, (0.3, 0.0), nav_yaw=0.4, map_yaw=-1.0, pose_moves=False)
+    first = next(t for t, tripped in ticks if tripped)
+    # residual 0.9 m once the 3 s window is full (> 0.45 + 0.2 * 0.9); 1 s above it after
+    assert first * 1e-9 == pytest.approx(3.0 + 1.0, abs=0.03)
+    assert check.last_residual == pytest.approx(0.9, abs=0.01)
+
+
+def test_below_the_bound_it_never_trips():
+    # a 30 % scale error at 0.3 m/s: 0.27 m over 3 s, inside 0.45 + 0.2 * 0.9
+    check = PoseOdometryCheck()
+    for k in range(1, 1201):
+        t = k * 5 * MS
+        check.on_nav(t, 0.3, 0.0, 0.0)
+        if k % 4 == 0:
+            check.on_pose(t, 1.3 * 0.3 * t * 1e-9, 0.0, 0.0)
+            assert not check.update(t)
+    assert check.last_residual == pytest.approx(0.27, abs=0.01)
+
+
+def test_reset_a_navdata_gap_and_bad_samples_restart_the_window():
+    check = PoseOdometryCheck()
+    ticks = _fly(check, 2.5, (0.3, 0.0), 0.0, 0.0, pose_moves=False)
+    assert check.residual() is None and not any(tr for _, tr in ticks)  # window not full
+    check.on_nav(ticks[-1][0] + 5 * MS, float("nan"), 0.0, 0.0)  # ignored
+    check.on_pose(ticks[-1][0] + 5 * MS, float("nan"), 0.0, 0.0)
+    t_gap = ticks[-1][0] + 800 * MS  # 0.8 s without navdata: a new window
+    check.on_nav(t_gap, 0.3, 0.0, 0.0)
+    assert len(check._nt) == 1 and check.residual() is None
+    check.reset()
+    assert check.residual() is None and check.last_residual is None
+
+
+def test_disabled_never_trips_and_bad_config_is_refused():
+    check = PoseOdometryCheck(ConsistencyConfig(enabled=False))
+    assert not any(tr for _, tr in _fly(check, 6.0, (0.4, 0.0), 0.0, 0.0, pose_moves=False))
+    with pytest.raises(ConfigError, match=r"consistency\.window_s"):
+        ConsistencyConfig(window_s=0.0)
+    with pytest.raises(ConfigError, match=r"consistency\.relative"):
+        ConsistencyConfig(relative=float("nan"))
+
+
+# --- the mission's answer ----------------------------------------------------------------
+def _run_stuck(comm, bus, clock, seconds: float, t0: int = 0) -> int:
+    """50 Hz ticks: navdata says the drone flies forward at 0.3 m/s, the fused pose (the
+    test filter) stays where it is, the SLAM says tracking good."""
+    t = t0
+    for _ in range(int(seconds * 50)):
+        t += 20 * MS
+        clock.set_ns(t)
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0.3, 0, 0,
+                                              1.2, 90.0, FlightState.FLYING))
+        bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
+        _good_frames(bus, t)
+        comm.tick(t)
+    return t
+
+
+def _events(bus) -> list[Event]:
+    seen: list[Event] = []
+    bus.subscribe("/events", seen.append)
+    return seen
+
+
+def test_a_stuck_pose_starts_a_new_map_in_the_air():
+    clock, bus, comm, _fusion, states = _comm()
+    seen = _events(bus)
+    _run_stuck(comm, bus, clock, 5.0)
+    assert states == ["reinitialising"] and comm.reinits == 1
+    assert comm.pose_inconsistencies == 1
+    ev = [e for e in seen if e.name == "pose_inconsistent"]
+    assert len(ev) == 1 and ev[0].detail["residual_m"] > 0.6
+    assert "slam_reset" in [e.name for e in seen]
+
+
+def test_a_stuck_pose_with_no_reinit_left_lands_as_lost():
+    clock, bus, comm, _fusion, states = _comm(max_reinits=0)
+    _run_stuck(comm, bus, clock, 5.0)
+    assert states == ["landing"] and comm.sm.state is MissionState.LANDING
+    assert comm.sm.reason is LandingReason.LOST and comm.stop_reason == "pose_inconsistent"
+
+
+def test_a_rescale_event_restarts_the_window():
+    clock, bus, comm, _fusion, states = _comm()
+    t = _run_stuck(comm, bus, clock, 3.5)  # window full, 0.5 s above the bound
+    bus.publish("/events", Event(Header(0, t, "map"), "rescale", {"ratio": 1.2}))
+    t = _run_stuck(comm, bus, clock, 2.0, t)  # the window refills: not yet
+    assert states == [] and comm.pose_inconsistencies == 0
+    _run_stuck(comm, bus, clock, 2.5, t)
+    assert states == ["reinitialising"]
