@@ -11,7 +11,7 @@ import numpy as np
 from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import AutoInit, SlamStatus, StepStatus, Waypoint
 from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
-from monoexplore.fusion.types import FusionEvent
+from monoexplore.fusion.types import FilterState, FusionEvent
 from monoexplore.messages import (
     CmdVel,
     Direction,
@@ -65,6 +65,7 @@ _E, _S = MissionEvent, MissionState
 #: fusion events after which the fused pose may jump by metres (not an inconsistency)
 _POSE_JUMPS = frozenset({FusionEvent.ALIGNED, FusionEvent.RESCALE, FusionEvent.MAP_RESET})
 POSE_INCONSISTENT_EVENT = "pose_inconsistent"
+LANDING_TO_FLOOR = "landing_to_floor"  # (issue 11) over a raised surface: fly back, then land
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
 
 
@@ -125,6 +126,9 @@ class CommunicationNode:
         # (ours, issue 11) the fused pose against the navdata odometry while flying on the map
         self.consistency = PoseOdometryCheck(config.consistency)
         self.pose_inconsistencies = 0
+        self._floor_xy: tuple[float, float] | None = None  # last trusted pose over the floor
+        self._land_goal: Waypoint | None = None  # flying there before the land command
+        self._land_cmd_ns: int | None = None
         bus.subscribe(GROUND_COMMAND, self._on_command)
         bus.subscribe("/drone/navdata", self._on_nav)
         bus.subscribe("/slam/status", self._on_status)
@@ -278,11 +282,49 @@ class CommunicationNode:
             self.scale_recoveries += 1
             self.scale_recovery.start(now_ns, self.fusion.current(now_ns), self.cruise_z)
         elif state is _S.LANDING:
-            self.control.hover()
-            self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
+            self._land_goal = self._floor_goal(now_ns)
+            if self._land_goal is None:
+                self._land_now(now_ns)
+            else:
+                g = self._land_goal
+                self.control.hold(g, now_ns)
+                self.bus.publish("/events", event(self.bus, LANDING_TO_FLOOR, {
+                    "x": round(g.x, 3), "y": round(g.y, 3),
+                    "surface_m": round(float(self.fusion.current(now_ns).ground_elevation_m),
+                                       3)}))
         elif state is _S.LANDED:
             self.touchdown_ns = now_ns
             self.control.send(CmdVel())
+
+    def _land_now(self, now_ns: int) -> None:
+        self._land_goal, self._land_cmd_ns = None, now_ns
+        self.control.hover()
+        self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
+
+    def _over_floor(self, st: FilterState) -> bool:
+        return (st.altimeter_range_m is not None
+                and abs(st.ground_elevation_m) <= self.cfg.mission.land_surface_m / 2)
+
+    def _note_floor(self, now_ns: int) -> None:
+        """Remember the last trusted pose where the altimeter saw the floor."""
+        st = self.fusion.current(now_ns)
+        if st.tracking_good and self.scale_ok(now_ns) and self._over_floor(st):
+            self._floor_xy = (float(st.position[0]), float(st.position[1]))
+
+    def _floor_goal(self, now_ns: int) -> Waypoint | None:
+        """(ours, issue 11) Where to fly before landing: the last place over the floor, when
+        the landing starts over a raised surface (a desk, a counter) on a trusted pose, that
+        place is near and the reason leaves time (not stale navdata, not an emergency)."""
+        m, st = self.cfg.mission, self.fusion.current(now_ns)
+        if (not m.land_on_floor or self._floor_xy is None or not self._airborne_once
+                or self.stop_reason in ("navdata_stale", "operator_emergency")
+                or st.altimeter_range_m is None or st.ground_elevation_m <= m.land_surface_m
+                or not (st.tracking_good and self.scale_ok(now_ns))):
+            return None
+        fx, fy = self._floor_xy
+        if math.hypot(fx - st.position[0], fy - st.position[1]) > m.land_floor_max_m:
+            return None
+        return Waypoint(fx, fy, float(st.position[2]), st.yaw)
 
     def _forget_task(self) -> None:
         """No task, no request out, no answer pending."""
@@ -304,6 +346,8 @@ class CommunicationNode:
         self._count_unscaled(now_ns)
         self._safety(now_ns)
         self._check_consistency(now_ns)
+        if self.sm.state in (_S.HOVERING, _S.MOVING):
+            self._note_floor(now_ns)
         handler = {_S.INITIALISING: self._initialising, _S.REINITIALISING: self._initialising,
                    _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
@@ -622,7 +666,18 @@ class CommunicationNode:
             self.control.hold(wp, now_ns, rec.climb(height), hover_xy=True)
 
     def _landing(self, now_ns: int) -> None:
-        timeout = (now_ns - self._entered_ns) * 1e-9 > self.cfg.mission.landing_timeout_s
+        m = self.cfg.mission
+        g = self._land_goal
+        if g is not None and not self._on_ground(self.nav.msg):  # over the floor first
+            st = self.fusion.current(now_ns)
+            there = (math.hypot(g.x - st.position[0], g.y - st.position[1]) <= 0.25
+                     and self._over_floor(st))
+            late = (now_ns - self._entered_ns) * 1e-9 > m.land_move_timeout_s
+            if there or late or not st.tracking_good:
+                self._land_now(now_ns)
+            return
+        t0 = self._land_cmd_ns if self._land_cmd_ns is not None else self._entered_ns
+        timeout = (now_ns - t0) * 1e-9 > m.landing_timeout_s
         if self._on_ground(self.nav.msg) or timeout or not self._airborne_once:
             self._fire(_E.TOUCHDOWN, now_ns, timeout=bool(timeout))
 

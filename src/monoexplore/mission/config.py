@@ -100,6 +100,15 @@ class MissionParams:
     min_proven_free_m2: float = 4.0
     navdata_land_after_s: float = 2.0  # navdata stale this long -> land
     landing_timeout_s: float = 15.0  # give up waiting for touchdown after this
+    # (ours, issue 11) land on the floor, not on furniture: a landing that starts over a
+    # surface the altimeter puts more than land_surface_m above the take-off floor first flies
+    # back (on a trusted pose only) to the last place within land_floor_max_m where the
+    # altimeter saw the floor, for at most land_move_timeout_s. gen-2001 (18 Dec) came down on
+    # a 0.9 m counter, 0.06 m from its edge.
+    land_on_floor: bool = True
+    land_surface_m: float = 0.2
+    land_floor_max_m: float = 2.5
+    land_move_timeout_s: float = 8.0
     coverage_sample_s: float = 5.0  # grid snapshots for the coverage curve (<= 10 s)
     init_timeout_s: float = 120.0  # autoInit not done by then -> land (outcome "lost")
     # (ours, issue 11) a failed tracking or scale recovery first starts a new map in the air
@@ -114,7 +123,8 @@ class MissionParams:
                      "pass_dist_m", "pass_yaw_deg", "task_timeout_s", "image_stale_s",
                      "recovery_timeout_s", "recovery_spacing_m", "max_blind_travel_m",
                      "recovery_wait_s", "nothing_wait_s", "poor_turn_after_s", "poor_turn_deg",
-                     "navdata_land_after_s", "landing_timeout_s", "init_timeout_s"):
+                     "navdata_land_after_s", "landing_timeout_s", "init_timeout_s",
+                     "land_surface_m", "land_floor_max_m", "land_move_timeout_s"):
             _check_positive(name, getattr(self, name))
         if not 0.0 <= self.battery_reserve_pct < 100.0:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
