@@ -199,3 +199,35 @@ def test_recalibrate_height_pulls_a_wrong_slam_height_back() -> None:
     assert abs(st.slam_height_m - st.altimeter_range_m - st.ground_elevation_m) < 0.1
     assert abs(st.position[2] - d.truth_at(st.stamp_ns)[2]) < 0.05
     assert abs(est.slam_to_map.t[2] - t_good[2]) < 0.1
+
+
+def test_relocate_xy_moves_the_estimate_and_the_current_alignment_together() -> None:
+    """(issue 11) A SLAM alignment that is 1.2 m off drags the estimate with it; relocating to
+    where the drone is (the odometry's answer) moves the estimate and the alignment, so that
+    the SLAM's next poses agree with it instead of pulling it back."""
+    d = SynthDrone(_sc(18))
+    est = StateEstimator(CFG)
+
+    def fly(seconds: float) -> list:
+        events = []
+        for k in range(int(seconds / 0.02)):
+            cmd = _bob(k)
+            d.send(cmd)
+            est.on_cmd(cmd, d.t_ns)
+            events += feed(est, d.spin(20 * MS))
+        return events
+
+    fly(8.0)
+    est.link.shift_xy(1.2, -0.5)  # corrupt the alignment: the estimate follows the SLAM
+    fly(3.0)
+    st = est.current_state(d.t_ns)
+    truth = d.truth_at(st.stamp_ns)[:2]
+    assert np.linalg.norm(st.position[:2] - truth - (1.2, -0.5)) < 0.15
+    (ev,) = est.relocate_xy(float(truth[0]), float(truth[1]), d.t_ns, "test")
+    assert ev.name == FusionEvent.RELOCATED and ev.detail["why"] == "test"
+    assert np.hypot(ev.detail["dx_m"] + 1.2, ev.detail["dy_m"] - 0.5) < 0.15
+    fly(3.0)  # the SLAM goes on tracking: its poses now land where the drone is
+    st = est.current_state(d.t_ns)
+    assert np.linalg.norm(st.position[:2] - d.truth_at(st.stamp_ns)[:2]) < 0.1
+    assert st.mode is EstimatorMode.VISUAL
+    assert est.relocate_xy(float("nan"), 0.0, d.t_ns) == []  # nothing moves on a bad target

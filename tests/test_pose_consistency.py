@@ -141,3 +141,41 @@ def test_a_rescale_event_restarts_the_window():
     assert states == [] and comm.pose_inconsistencies == 0
     _run_stuck(comm, bus, clock, 2.5, t)
     assert states == ["reinitialising"]
+
+
+def test_the_anchor_is_a_confirmed_pose_and_expected_xy_follows_the_odometry():
+    check = PoseOdometryCheck()
+    ticks = _fly(check, 4.0, (0.3, 0.1), nav_yaw=0.5, map_yaw=-0.7)  # consistent flight
+    assert not any(tr for _, tr in ticks) and check.anchor is not None
+    t_end = ticks[-1][0]
+    x_end = 0.3 * 4.0, 0.1 * 4.0  # in the heading frame; the map frame turns it by -0.7
+    c, s = math.cos(-0.7), math.sin(-0.7)
+    at_end = (c * x_end[0] - s * x_end[1], s * x_end[0] + c * x_end[1])
+    ex = check.expected_xy()
+    assert ex is not None and math.dist(ex, at_end) < 0.01
+    # now the fused pose sticks where it is while the drone flies on
+    ticks = _fly(check, 5.0, (0.3, 0.1), nav_yaw=0.5, map_yaw=-0.7, pose_moves=False,
+                 t0=t_end, xy0=at_end)
+    assert any(tr for _, tr in ticks)
+    flown = (ticks[-1][0] - t_end) * 1e-9  # to the end of the 5 s
+    truth = (at_end[0] + flown * (c * 0.3 - s * 0.1), at_end[1] + flown * (s * 0.3 + c * 0.1))
+    ex = check.expected_xy()
+    assert ex is not None and math.dist(ex, truth) < 0.02  # not the stuck pose: the drone
+    assert math.dist(at_end, truth) > 0.8
+
+
+def test_an_inconsistent_pose_is_moved_to_where_the_odometry_says():
+    clock, bus, comm, fusion, _states = _comm()
+    seen = _events(bus)
+    from test_scale_recovery import _run
+
+    t = _run(clock, bus, comm, 3.5)  # hovering, consistent: an anchor at (0.5, -0.3)
+    assert comm.consistency.anchor is not None
+    t1 = _run_stuck(comm, bus, clock, 5.0, t)
+    ev = next(e for e in seen if e.name == "pose_inconsistent")
+    flown = 0.3 * (ev.header.stamp_ns - t) * 1e-9  # forward at yaw 0 from the anchor
+    assert fusion.relocated and fusion.relocated[0][2] == "pose_inconsistent"
+    x, y, _ = fusion.relocated[0]
+    assert x == pytest.approx(0.5 + flown, abs=0.03) and y == pytest.approx(-0.3, abs=0.01)
+    assert ev.detail["relocated_to"] == [pytest.approx(x, abs=1e-3), pytest.approx(y, abs=1e-3)]
+    assert t1 > t

@@ -107,6 +107,11 @@ class _Fusion:
     def __init__(self) -> None:
         self.std: float | None = 0.02
         self.xy = (0.5, -0.3)
+        self.relocated: list[tuple[float, float, str]] = []
+
+    def relocate_xy(self, x: float, y: float, why: str) -> None:
+        self.relocated.append((x, y, why))
+        self.xy = (x, y)
 
     def predicted(self, now_ns: int) -> FilterState:
         return fstate(now_ns, scale=None if self.std is None else 1.0, std=self.std,
@@ -465,3 +470,22 @@ def test_a_blind_turn_onto_a_new_map_that_never_gets_its_scale_goes_back() -> No
                                    "ptam_tracking_recovering"]
     assert "landing" not in states
     assert [e.detail["regained"] for e in events if e.name == "blind_turn_end"] == [False]
+
+
+def test_a_rejected_alignment_puts_the_pose_back_where_the_drone_held() -> None:
+    """gen-7 (training, 22 Dec): a rescale moved the held drone's pose 1.2-1.5 m, the
+    alignment was rejected and the SLAM reset -- but the pose stayed where the rejected map
+    had put it, and the error went on into the next map and a wall. Now it goes back."""
+    clock, bus, comm, fusion, states = _comm()
+    seen = _events(bus)
+    fusion.std = None  # no alignment: scale recovery, holding at (0.5, -0.3)
+    t = _run(clock, bus, comm, 1.0)
+    assert comm.sm.state is MissionState.SCALE_RECOVERY
+    anchor = comm.scale_recovery.anchor
+    assert anchor is not None and (anchor.x, anchor.y) == (0.5, -0.3)
+    fusion.std, fusion.xy = 0.03, (2.0, -0.3)  # trusted, but 1.5 m away from the hold
+    _run(clock, bus, comm, 2.0, t)
+    names = [e.name for e in seen]
+    assert "alignment_rejected" in names and "slam_reset" in names
+    assert fusion.relocated[0] == (0.5, -0.3, "alignment_rejected")
+    assert comm.sm.state is MissionState.SCALE_RECOVERY  # excites again on a fresh map

@@ -218,6 +218,11 @@ class FilterCore:
         """Move the height estimate by ``dz`` metres (altitude recalibration, thesis §5.3)."""
         self.x[S.Z] += dz
 
+    def shift_xy(self, dx: float, dy: float) -> None:
+        """Move the horizontal position estimate (a relocation, issue 11)."""
+        self.x[S.X] += dx
+        self.x[S.Y] += dy
+
     def scale_about(self, fixed_point: np.ndarray, ratio: float) -> None:
         """Positions become ``f + ratio (p - f)`` (map rescale); covariance follows."""
         f = np.asarray(fixed_point, dtype=float)

@@ -145,6 +145,23 @@ class StateEstimator:
         return [self._event(FusionEvent.HEIGHT_RECALIBRATED, stamp_ns,
                             {"delta_m": dz, "slam_delta_m": dz_slam})]
 
+    def relocate_xy(self, x: float, y: float, stamp_ns: int, why: str = "") -> list[Event]:
+        """(ours, issue 11) Put the horizontal position at (x, y) -- where the metric navdata
+        odometry says the drone is, when the SLAM's pose is known to be wrong (a rejected
+        alignment, a pose that parted from the odometry). The current map's SLAM->map
+        alignment moves with it, so that its poses agree with the new estimate; a kept map's
+        alignment does not."""
+        ahead = self._look_ahead()
+        if ahead is None or self.committed is None or not (math.isfinite(x)
+                                                           and math.isfinite(y)):
+            return []
+        dx, dy = float(x) - float(ahead.x[0]), float(y) - float(ahead.x[1])
+        self.committed.shift_xy(dx, dy)
+        self.link.shift_xy(dx, dy)
+        self._ahead_valid = False
+        return [self._event(FusionEvent.RELOCATED, stamp_ns,
+                            {"dx_m": dx, "dy_m": dy, "why": why})]
+
     def flush(self) -> list[Event]:
         """Commit everything still queued (end of a log replay, or before a shutdown)."""
         if self.committed is None:

@@ -279,6 +279,14 @@ class SlamLink:
         return {"scale": est.scale, "accuracy": est.accuracy, "relative_std": est.relative_std,
                 "inliers": est.inliers, "outliers": est.outliers}
 
+    def shift_xy(self, dx: float, dy: float) -> None:
+        """The current map's alignment moves with a relocated pose (kept maps do not)."""
+        d = np.array([dx, dy, 0.0])
+        if self.sim is not None:
+            self.sim = self.sim.shifted(d)
+        if self.last_pose is not None:
+            self.last_pose = self.last_pose + np.array([dx, dy, 0.0, 0.0, 0.0, 0.0])
+
     def shift_height(self, dz: float) -> None:
         if self.sim is not None:
             self.sim = self.sim.shifted(np.array([0.0, 0.0, dz]))

@@ -101,6 +101,7 @@ class FusionEvent(enum.StrEnum):
     MAP_RESET = "slam_map_reset"
     ALTIMETER_JUMP = "altimeter_jump"
     HEIGHT_RECALIBRATED = "height_recalibrated"
+    RELOCATED = "pose_relocated"  # (issue 11) x, y moved to where the navdata odometry says
 
 
 @dataclass(frozen=True)

@@ -63,7 +63,8 @@ from monoexplore.mission.tasks import WaypointSequence, task_waypoints, yaw_step
 
 _E, _S = MissionEvent, MissionState
 #: fusion events after which the fused pose may jump by metres (not an inconsistency)
-_POSE_JUMPS = frozenset({FusionEvent.ALIGNED, FusionEvent.RESCALE, FusionEvent.MAP_RESET})
+_POSE_JUMPS = frozenset({FusionEvent.ALIGNED, FusionEvent.RESCALE, FusionEvent.MAP_RESET,
+                         FusionEvent.RELOCATED})
 POSE_INCONSISTENT_EVENT = "pose_inconsistent"
 LANDING_TO_FLOOR = "landing_to_floor"  # (issue 11) over a raised surface: fly back, then land
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
@@ -377,7 +378,12 @@ class CommunicationNode:
                   "odometry_m": round(c.last_travel_m, 3),
                   "window_s": c.config.window_s}
         self.pose_inconsistencies += 1
+        expected = c.expected_xy()  # where the odometry, from the last consistent pose, says
+        if expected is not None:
+            detail["relocated_to"] = [round(expected[0], 3), round(expected[1], 3)]
         self.bus.publish("/events", event(self.bus, POSE_INCONSISTENT_EVENT, detail))
+        if expected is not None:
+            self.fusion.relocate_xy(*expected, POSE_INCONSISTENT_EVENT)
         if self.task is not None:  # never sent to that target through that view again
             g = self.task.goal
             self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
@@ -653,6 +659,9 @@ class CommunicationNode:
         if jump is not None:  # the new alignment teleports the drone: refuse it, new map
             self.bus.publish("/events", event(self.bus, "alignment_rejected",
                                               {"jump_m": round(jump, 2)}))
+            if rec.anchor is not None:  # (issue 11) and the pose goes back where it held:
+                # on navdata odometry the drone never left (gen-7: 1.2 m carried on to a wall)
+                self.fusion.relocate_xy(rec.anchor.x, rec.anchor.y, "alignment_rejected")
             self.bus.publish("/events", event(self.bus, SLAM_RESET, {"alignment_rejected": True}))
             rec.retry(now_ns)
             wp = rec.target()

@@ -16,9 +16,15 @@ Thresholds from training flights (scripts/tuning/pose_odometry.py; docs/mission.
 seed 1 max 0.25 m over 869 windows, gen-16 max 0.34 m; gen-2015's stuck pose 0.5-1.3 m for
 over 100 s before its contact.
 
-A plain object fed by the communication node (inline, deterministic); ``reset`` whenever the
-fused pose may jump legitimately (a rescale, a new map, an alignment) or the mission leaves
-the states that fly on the map.
+It also keeps an **anchor**: the fused pose at the start of the last window found consistent
+(residual at most half the bound), with the odometry and the yaw offset at that moment. ``expected_xy()``
+is where the odometry says the drone is now, counted from that anchor: after an
+inconsistency, or when the SLAM's alignment is rejected, the mission moves the fused pose
+there (``StateEstimator.relocate_xy``) instead of carrying the SLAM's error into the next map.
+
+A plain object fed by the communication node (inline, deterministic); ``reset`` (the windows,
+not the odometry nor the anchor) whenever the fused pose may jump legitimately (a rescale, a
+new map, an alignment) or the mission leaves the states that fly on the map.
 """
 
 from __future__ import annotations
@@ -55,16 +61,21 @@ class PoseOdometryCheck:
 
     def __init__(self, config: ConsistencyConfig | None = None) -> None:
         self.config = config or ConsistencyConfig()
+        self._odo = (0.0, 0.0)  # cumulative odometry (gyro-yaw frame), kept across resets
+        self._nav_t: int | None = None
+        #: (fused x, y, fused yaw - gyro yaw, odometry x, y) at the last consistent window
+        self.anchor: tuple[float, float, float, float, float] | None = None
         self.reset()
 
     def reset(self) -> None:
-        self._odo = (0.0, 0.0)
-        self._nav_t: int | None = None
+        """Restart the windows (the odometry and the anchor are kept)."""
         self._nt: list[int] = []  # navdata stamps, odometry (x, y), gyro yaw
         self._nv: list[tuple[float, float, float]] = []
         self._pt: list[int] = []  # fused pose stamps, (x, y, yaw)
         self._pv: list[tuple[float, float, float]] = []
         self._above_since: int | None = None
+        self._start: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+            (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.last_residual: float | None = None
         self.last_travel_m = 0.0
 
@@ -75,8 +86,9 @@ class PoseOdometryCheck:
             dt = (t_ns - self._nav_t) * 1e-9
             if dt <= 0:
                 return
-            if dt > self.config.max_nav_gap_s:
+            if dt > self.config.max_nav_gap_s:  # unknown motion: no window, no anchor
                 self.reset()
+                self.anchor = None
             else:
                 c, s = math.cos(yaw), math.sin(yaw)
                 self._odo = (self._odo[0] + dt * (c * vx - s * vy),
@@ -112,6 +124,7 @@ class PoseOdometryCheck:
             return None
         p0, p1 = self._at(self._pt, self._pv, t0), self._at(self._pt, self._pv, t1)
         n0, n1 = self._at(self._nt, self._nv, t0), self._at(self._nt, self._nv, t1)
+        self._start = (p0, n0)
         off = p1[2] - n1[2]
         c, s = math.cos(off), math.sin(off)
         ox, oy = n1[0] - n0[0], n1[1] - n0[1]
@@ -125,12 +138,26 @@ class PoseOdometryCheck:
         i = max(bisect.bisect_right(ts, t) - 1, 0)
         return vs[i]
 
+    def expected_xy(self) -> tuple[float, float] | None:
+        """Where the navdata odometry puts the drone now, from the anchor (map frame)."""
+        if self.anchor is None:
+            return None
+        ax, ay, off, ox, oy = self.anchor
+        dx, dy = self._odo[0] - ox, self._odo[1] - oy
+        c, s = math.cos(off), math.sin(off)
+        return ax + c * dx - s * dy, ay + s * dx + c * dy
+
     def update(self, now_ns: int) -> bool:
         cfg = self.config
         if not cfg.enabled:
             return False
         r = self.residual()
         self.last_residual = r
+        if r is not None and r <= cfg.max_residual_m / 2:
+            # the window's start: a pose the whole window has confirmed (its end may
+            # already be the first second of a divergence)
+            (px, py, pyaw), (ox, oy, nyaw) = self._start
+            self.anchor = (px, py, pyaw - nyaw, ox, oy)
         if r is None or r <= cfg.max_residual_m + cfg.relative * self.last_travel_m:
             self._above_since = None
             return False

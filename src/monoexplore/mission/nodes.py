@@ -294,8 +294,12 @@ class FusionNode:
             if e.name == FusionEvent.MAP_RESET:  # the old map's cloud must never get the new sim
                 self._raw = None
             self.bus.publish("/events", e)
-            if e.name in (FusionEvent.RESCALE, FusionEvent.ALIGNED):
+            if e.name in (FusionEvent.RESCALE, FusionEvent.ALIGNED, FusionEvent.RELOCATED):
                 self._publish_cloud()
+
+    def relocate_xy(self, x: float, y: float, why: str) -> None:
+        """The fused x, y (and the current map's alignment) moved to (x, y): an event."""
+        self._emit(self.est.relocate_xy(x, y, self.bus.clock.now_ns(), why))
 
     def _on_map(self, cloud: PointCloud) -> None:
         self._raw = cloud
