@@ -476,7 +476,7 @@ def test_a_rejected_alignment_puts_the_pose_back_where_the_drone_held() -> None:
     """gen-7 (training, 22 Dec): a rescale moved the held drone's pose 1.2-1.5 m, the
     alignment was rejected and the SLAM reset -- but the pose stayed where the rejected map
     had put it, and the error went on into the next map and a wall. Now it goes back."""
-    clock, bus, comm, fusion, states = _comm()
+    clock, bus, comm, fusion, _states = _comm()
     seen = _events(bus)
     fusion.std = None  # no alignment: scale recovery, holding at (0.5, -0.3)
     t = _run(clock, bus, comm, 1.0)

@@ -16,9 +16,10 @@ Thresholds from training flights (scripts/tuning/pose_odometry.py; docs/mission.
 seed 1 max 0.25 m over 869 windows, gen-16 max 0.34 m; gen-2015's stuck pose 0.5-1.3 m for
 over 100 s before its contact.
 
-It also keeps an **anchor**: the fused pose at the start of the last window found consistent
-(residual at most half the bound), with the odometry and the yaw offset at that moment. ``expected_xy()``
-is where the odometry says the drone is now, counted from that anchor: after an
+It also keeps an **anchor**: the fused pose at the start of the last window found
+consistent (residual at most half the bound), with the odometry and the yaw offset at that
+moment. ``expected_xy()`` is where the odometry says the drone is now, counted from that
+anchor: after an
 inconsistency, or when the SLAM's alignment is rejected, the mission moves the fused pose
 there (``StateEstimator.relocate_xy``) instead of carrying the SLAM's error into the next map.
 
