@@ -179,3 +179,37 @@ def test_an_inconsistent_pose_is_moved_to_where_the_odometry_says():
     assert x == pytest.approx(0.5 + flown, abs=0.03) and y == pytest.approx(-0.3, abs=0.01)
     assert ev.detail["relocated_to"] == [pytest.approx(x, abs=1e-3), pytest.approx(y, abs=1e-3)]
     assert t1 > t
+
+
+def _status(bus, t: int, quality: str, map_id: int) -> None:
+    bus.publish("/slam/status", Event(Header(0, t, "slam"), "slam_track", {
+        "quality": quality, "state": "tracking", "map_id": map_id, "tracked": 200,
+        "has_pose": False, "events": []}))
+
+
+def _tick(clock, bus, comm, seconds: float, t: int, quality: str, map_id: int) -> int:
+    for _ in range(int(seconds * 50)):
+        t += 20 * MS
+        clock.set_ns(t)
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
+                                              90.0, FlightState.HOVERING))
+        bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
+        _status(bus, t, quality, map_id)
+        comm.tick(t)
+    return t
+
+
+def test_a_new_untrusted_map_is_not_a_recovery_but_the_lost_map_or_a_trusted_one_is():
+    """gen-16 (training): after a blind turn into a plain wall the SLAM began a new map there;
+    good tracking on it ended the recovery in 0.02 s, before any flight back to the view that
+    tracked, and 30-40 s of failed scale recovery followed on it."""
+    for new_map, std, regained in ((True, None, False), (True, 0.03, True),
+                                   (False, None, True)):
+        clock, bus, comm, fusion, states = _comm()
+        t = _tick(clock, bus, comm, 0.5, 0, "good", 1)
+        t = _tick(clock, bus, comm, 1.0, t, "lost", 1)
+        assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
+        fusion.std = std  # None: the new map has no alignment yet
+        _tick(clock, bus, comm, 1.0, t, "good", 2 if new_map else 1)
+        assert (comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING) is regained, (
+            new_map, std, states)

@@ -103,6 +103,8 @@ class CommunicationNode:
         self._good = self._lost = self._nothing = self._seq = 0
         self._proven_m2 = math.inf  # floor proven free on the last "nothing" answer's map
         self._slam_state = "initialising"
+        self._map_id: int | None = None  # the SLAM's active map (its status)
+        self._loss_map_id: int | None = None  # ... when the current recovery began
         self._answer: Strategy | None = None
         self._awaiting = False
         self._entered_ns = self._next_request_ns = 0
@@ -140,6 +142,7 @@ class CommunicationNode:
     def _on_status(self, s: Event) -> None:
         q = s.detail["quality"]
         self._slam_state = s.detail["state"]
+        self._map_id = s.detail.get("map_id")
         self._good = self._good + 1 if q == "good" and self._slam_state == "tracking" else 0
         if self._good:
             self._poor_since = None
@@ -276,6 +279,7 @@ class CommunicationNode:
             self._fire(_E.RECOVERY_STARTED, now_ns)
         elif state is _S.PTAM_TRACKING_RECOVERING:
             self._odom_at_loss = self.odometry_m
+            self._loss_map_id = self._map_id
             st = self.fusion.current(now_ns)
             self.recovery.start(now_ns, st.position, st.yaw)
         elif state is _S.SCALE_RECOVERY:
@@ -616,7 +620,13 @@ class CommunicationNode:
 
     def _recovering(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)
-        regained = self._good >= self.cfg.mission.regained_frames
+        # (ours, issue 11) good tracking on the map that was lost, or on any map whose scale
+        # is trusted (an old one relocalised into); a new map the SLAM started meanwhile is
+        # not a recovery -- it was typically begun facing the plain wall that lost tracking,
+        # and "regaining" on it at once skipped the flight back to the view that tracked
+        # (gen-16, training: 0.02 s "recoveries", then 30-40 s of failed scale recovery)
+        regained = self._good >= self.cfg.mission.regained_frames and (
+            self._map_id == self._loss_map_id or self.scale_ok(now_ns))
         wp = self.recovery.step(now_ns, st.position, st.yaw, regained)
         blind_m = self.odometry_m - self._odom_at_loss
         if blind_m > self.cfg.mission.max_blind_travel_m and not regained:
