@@ -10,7 +10,8 @@ import pytest
 from _synth_drone import MS, SynthConfig, SynthDrone, feed
 from monoexplore.fusion import EstimatorMode, FusionConfig, FusionEvent, StateEstimator
 from monoexplore.fusion.config import ProcessNoise, VelocityFrame
-from monoexplore.fusion.types import TrackingQuality
+from monoexplore.fusion.core import wrap
+from monoexplore.fusion.types import S, TrackingQuality
 from monoexplore.messages import CmdVel
 
 CFG = FusionConfig(velocity_frame=VelocityFrame.BODY)  # the synthetic flow is body-frame
@@ -201,10 +202,12 @@ def test_recalibrate_height_pulls_a_wrong_slam_height_back() -> None:
     assert abs(est.slam_to_map.t[2] - t_good[2]) < 0.1
 
 
-def test_relocate_xy_moves_the_estimate_and_the_current_alignment_together() -> None:
-    """(issue 11) A SLAM alignment that is 1.2 m off drags the estimate with it; relocating to
-    where the drone is (the odometry's answer) moves the estimate and the alignment, so that
-    the SLAM's next poses agree with it instead of pulling it back."""
+@pytest.mark.parametrize("dyaw", [0.0, 0.6])
+def test_relocate_moves_the_estimate_and_the_current_alignment_together(dyaw: float) -> None:
+    """(issue 11) A SLAM alignment that is 1.3 m (and 0.6 rad) off drags the estimate with it;
+    relocating to where the drone is (the odometry's and the gyro's answer) moves the
+    estimate and the alignment, so that the SLAM's next poses agree with it instead of
+    pulling it back."""
     d = SynthDrone(_sc(18))
     est = StateEstimator(CFG)
 
@@ -218,16 +221,24 @@ def test_relocate_xy_moves_the_estimate_and_the_current_alignment_together() -> 
         return events
 
     fly(8.0)
-    est.link.shift_xy(1.2, -0.5)  # corrupt the alignment: the estimate follows the SLAM
+    st = est.current_state(d.t_ns)
+    here = (float(st.position[0]), float(st.position[1]))
+    est.link.relocate(here, (here[0] + 1.2, here[1] - 0.5), dyaw)  # corrupt the alignment
     fly(3.0)
     st = est.current_state(d.t_ns)
-    truth = d.truth_at(st.stamp_ns)[:2]
-    assert np.linalg.norm(st.position[:2] - truth - (1.2, -0.5)) < 0.15
-    (ev,) = est.relocate_xy(float(truth[0]), float(truth[1]), d.t_ns, "test")
+    truth = d.truth_at(st.stamp_ns)
+    assert np.linalg.norm(st.position[:2] - truth[:2] - (1.2, -0.5)) < 0.15  # followed it
+    yaw_err = wrap(st.yaw - truth[S.YAW])
+    assert abs(yaw_err - dyaw) < 0.2  # most of the way (the gyro holds it back a little)
+    (ev,) = est.relocate(float(truth[0]), float(truth[1]), d.t_ns, "test",
+                         float(truth[S.YAW]))
     assert ev.name == FusionEvent.RELOCATED and ev.detail["why"] == "test"
     assert np.hypot(ev.detail["dx_m"] + 1.2, ev.detail["dy_m"] - 0.5) < 0.15
+    assert abs(ev.detail["dyaw_rad"] + yaw_err) < 0.02
     fly(3.0)  # the SLAM goes on tracking: its poses now land where the drone is
     st = est.current_state(d.t_ns)
-    assert np.linalg.norm(st.position[:2] - d.truth_at(st.stamp_ns)[:2]) < 0.1
+    truth = d.truth_at(st.stamp_ns)
+    assert np.linalg.norm(st.position[:2] - truth[:2]) < 0.1
+    assert abs(wrap(st.yaw - truth[S.YAW])) < 0.03
     assert st.mode is EstimatorMode.VISUAL
-    assert est.relocate_xy(float("nan"), 0.0, d.t_ns) == []  # nothing moves on a bad target
+    assert est.relocate(float("nan"), 0.0, d.t_ns) == []  # nothing moves on a bad target

@@ -177,7 +177,9 @@ def test_an_inconsistent_pose_is_moved_to_where_the_odometry_says():
     assert fusion.relocated and fusion.relocated[0][2] == "pose_inconsistent"
     x, y, _ = fusion.relocated[0]
     assert x == pytest.approx(0.5 + flown, abs=0.03) and y == pytest.approx(-0.3, abs=0.01)
-    assert ev.detail["relocated_to"] == [pytest.approx(x, abs=1e-3), pytest.approx(y, abs=1e-3)]
+    assert ev.detail["relocated_to"] == [pytest.approx(x, abs=1e-3), pytest.approx(y, abs=1e-3),
+                                         0.0]  # the gyro's yaw with the anchor's offset
+    assert fusion.relocated_yaw == [0.0]
     assert t1 > t
 
 
@@ -213,3 +215,33 @@ def test_a_new_untrusted_map_is_not_a_recovery_but_the_lost_map_or_a_trusted_one
         _tick(clock, bus, comm, 1.0, t, "good", 2 if new_map else 1)
         assert (comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING) is regained, (
             new_map, std, states)
+
+
+def test_a_fused_yaw_that_turns_away_from_the_gyro_trips_and_expected_yaw_is_the_gyros():
+    """gen-2015 (22 Dec): fused yaw - gyro yaw went from 14.5 to -24 deg in 8 s; the
+    displacement residual cannot see it (it turns the odometry by the current offset)."""
+    check = PoseOdometryCheck()
+    ticks = _fly(check, 4.0, (0.2, 0.0), nav_yaw=0.3, map_yaw=0.55)  # offset 0.25 rad
+    assert not any(tr for _, tr in ticks) and check.anchor is not None
+    t = ticks[-1][0]
+    # the map yaw (the SLAM's) turns by 20 deg while the gyro's does not; positions move
+    # consistently with the *new* yaw, so only the yaw check can see it
+    bad = 0.55 + math.radians(20.0)
+    ticks = _fly(check, 3.0, (0.2, 0.0), nav_yaw=0.3, map_yaw=bad, t0=t)
+    first = next(tt for tt, tr in ticks if tr)
+    assert (first - t) * 1e-9 == pytest.approx(1.0, abs=0.1)  # at once above 10 deg, 1 s hold
+    assert check.last_yaw_dev_deg == pytest.approx(20.0, abs=0.5)
+    assert check.expected_yaw() == pytest.approx(0.55, abs=1e-6)  # gyro 0.3 + offset 0.25
+
+
+def test_slow_gyro_drift_does_not_trip():
+    check = PoseOdometryCheck()
+    t, yaw_map = 0, 0.0
+    for k in range(1, 60 * 200 + 1):  # 60 s hovering; the fused yaw drifts 0.1 deg/s away
+        t = k * 5 * MS
+        check.on_nav(t, 0.0, 0.0, 0.0)
+        if k % 4 == 0:
+            yaw_map = math.radians(0.1) * t * 1e-9
+            check.on_pose(t, 0.0, 0.0, yaw_map)
+            assert not check.update(t)
+    assert check.last_yaw_dev_deg is not None and check.last_yaw_dev_deg < 1.0  # it follows

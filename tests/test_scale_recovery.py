@@ -108,9 +108,11 @@ class _Fusion:
         self.std: float | None = 0.02
         self.xy = (0.5, -0.3)
         self.relocated: list[tuple[float, float, str]] = []
+        self.relocated_yaw: list[float | None] = []
 
-    def relocate_xy(self, x: float, y: float, why: str) -> None:
+    def relocate(self, x: float, y: float, why: str, yaw: float | None = None) -> None:
         self.relocated.append((x, y, why))
+        self.relocated_yaw.append(yaw)
         self.xy = (x, y)
 
     def predicted(self, now_ns: int) -> FilterState:
@@ -155,8 +157,10 @@ def _run(clock, bus, comm, seconds: float, t0: int = 0, quality: str = "good",
         clock.set_ns(t)
         if before is not None:
             before(t)
-        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0, 0, 0, 1.2,
-                                              90.0, FlightState.HOVERING))
+        # the gyro's yaw turns with the drone (a filter that turns: the test's _TurningFusion)
+        yaw = float(getattr(comm.fusion, "yaw", 0.0))
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, yaw, 0, 0, 0,
+                                              1.2, 90.0, FlightState.HOVERING))
         bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
         _good_frames(bus, t, quality)
         comm.tick(t)

@@ -223,6 +223,12 @@ class FilterCore:
         self.x[S.X] += dx
         self.x[S.Y] += dy
 
+    def turn_yaw(self, dyaw: float) -> None:
+        """Turn the map yaw estimate by ``dyaw``; the navdata yaw offset takes the opposite
+        turn, so that ``navdata yaw = yaw + offset`` still holds (a relocation, issue 11)."""
+        self.x[S.YAW] = wrap(float(self.x[S.YAW]) + dyaw)
+        self.x[S.NAV_YAW_OFFSET] = wrap(float(self.x[S.NAV_YAW_OFFSET]) - dyaw)
+
     def scale_about(self, fixed_point: np.ndarray, ratio: float) -> None:
         """Positions become ``f + ratio (p - f)`` (map rescale); covariance follows."""
         f = np.asarray(fixed_point, dtype=float)

@@ -145,22 +145,42 @@ class StateEstimator:
         return [self._event(FusionEvent.HEIGHT_RECALIBRATED, stamp_ns,
                             {"delta_m": dz, "slam_delta_m": dz_slam})]
 
-    def relocate_xy(self, x: float, y: float, stamp_ns: int, why: str = "") -> list[Event]:
-        """(ours, issue 11) Put the horizontal position at (x, y) -- where the metric navdata
-        odometry says the drone is, when the SLAM's pose is known to be wrong (a rejected
-        alignment, a pose that parted from the odometry). The current map's SLAM->map
-        alignment moves with it, so that its poses agree with the new estimate; a kept map's
-        alignment does not."""
+    def relocate(self, x: float, y: float, stamp_ns: int, why: str = "",
+                 yaw: float | None = None) -> list[Event]:
+        """(ours, issue 11) Put the horizontal position at (x, y), and the yaw at ``yaw`` if
+        given -- where the metric navdata odometry and the gyro say the drone is, when the
+        SLAM's pose is known to be wrong (a rejected alignment, a pose that parted from the
+        odometry). The current map's SLAM->map alignment moves with it, so that its poses
+        agree with the new estimate; a kept map's alignment does not."""
         ahead = self._look_ahead()
-        if ahead is None or self.committed is None or not (math.isfinite(x)
-                                                           and math.isfinite(y)):
+        if ahead is None or self.committed is None or not (
+                math.isfinite(x) and math.isfinite(y)
+                and (yaw is None or math.isfinite(yaw))):
             return []
-        dx, dy = float(x) - float(ahead.x[0]), float(y) - float(ahead.x[1])
-        self.committed.shift_xy(dx, dy)
-        self.link.shift_xy(dx, dy)
+        ox, oy = float(ahead.x[0]), float(ahead.x[1])
+        dyaw = 0.0 if yaw is None else math.atan2(math.sin(yaw - ahead.x[8]),
+                                                 math.cos(yaw - ahead.x[8]))
+        # the committed core (a little older) gets the same rigid move about (ox, oy)
+        c, s_ = math.cos(dyaw), math.sin(dyaw)
+        core = self.committed
+        rx, ry = float(core.x[0]) - ox, float(core.x[1]) - oy
+        core.shift_xy(x + c * rx - s_ * ry - core.x[0], y + s_ * rx + c * ry - core.x[1])
+        vx, vy = float(core.x[3]), float(core.x[4])
+        core.x[3], core.x[4] = c * vx - s_ * vy, s_ * vx + c * vy
+        if dyaw:
+            core.turn_yaw(dyaw)
+        # the alignment: the SLAM's last good pose is moved (and turned) onto the new
+        # estimate, so that its next poses agree with it (the EKF may have lagged the SLAM)
+        lp = self.link.last_pose
+        if lp is None:
+            self.link.relocate((ox, oy), (float(x), float(y)), dyaw)
+        else:
+            link_dyaw = 0.0 if yaw is None else math.atan2(math.sin(yaw - lp[5]),
+                                                          math.cos(yaw - lp[5]))
+            self.link.relocate((float(lp[0]), float(lp[1])), (float(x), float(y)), link_dyaw)
         self._ahead_valid = False
-        return [self._event(FusionEvent.RELOCATED, stamp_ns,
-                            {"dx_m": dx, "dy_m": dy, "why": why})]
+        return [self._event(FusionEvent.RELOCATED, stamp_ns, {
+            "dx_m": float(x) - ox, "dy_m": float(y) - oy, "dyaw_rad": dyaw, "why": why})]
 
     def flush(self) -> list[Event]:
         """Commit everything still queued (end of a log replay, or before a shutdown)."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -279,13 +280,22 @@ class SlamLink:
         return {"scale": est.scale, "accuracy": est.accuracy, "relative_std": est.relative_std,
                 "inliers": est.inliers, "outliers": est.outliers}
 
-    def shift_xy(self, dx: float, dy: float) -> None:
-        """The current map's alignment moves with a relocated pose (kept maps do not)."""
-        d = np.array([dx, dy, 0.0])
+    def relocate(self, old_xy: tuple[float, float], new_xy: tuple[float, float],
+                 dyaw: float = 0.0) -> None:
+        """The current map's alignment follows a relocated pose: turned by ``dyaw`` about
+        ``old_xy`` and moved to ``new_xy`` (kept maps' alignments do not move)."""
+        c, s_ = math.cos(dyaw), math.sin(dyaw)
+        Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        p_old = np.array([old_xy[0], old_xy[1], 0.0])
+        p_new = np.array([new_xy[0], new_xy[1], 0.0])
         if self.sim is not None:
-            self.sim = self.sim.shifted(d)
+            self.sim = Similarity(self.sim.scale, Rz @ self.sim.R,
+                                  Rz @ (self.sim.t - p_old) + p_new)
         if self.last_pose is not None:
-            self.last_pose = self.last_pose + np.array([dx, dy, 0.0, 0.0, 0.0, 0.0])
+            lp = self.last_pose.copy()
+            lp[:3] = Rz @ (lp[:3] - p_old) + p_new
+            lp[5] = wrap(float(lp[5]) + dyaw)
+            self.last_pose = lp
 
     def shift_height(self, dz: float) -> None:
         if self.sim is not None:

@@ -382,12 +382,15 @@ class CommunicationNode:
                   "odometry_m": round(c.last_travel_m, 3),
                   "window_s": c.config.window_s}
         self.pose_inconsistencies += 1
-        expected = c.expected_xy()  # where the odometry, from the last consistent pose, says
-        if expected is not None:
-            detail["relocated_to"] = [round(expected[0], 3), round(expected[1], 3)]
+        if c.last_yaw_dev_deg is not None:
+            detail["yaw_deviation_deg"] = round(c.last_yaw_dev_deg, 1)
+        expected, yaw = c.expected_xy(), c.expected_yaw()  # the odometry's and the gyro's
+        if expected is not None:  # answer, from the last consistent pose
+            detail["relocated_to"] = [round(expected[0], 3), round(expected[1], 3),
+                                      None if yaw is None else round(yaw, 4)]
         self.bus.publish("/events", event(self.bus, POSE_INCONSISTENT_EVENT, detail))
         if expected is not None:
-            self.fusion.relocate_xy(*expected, POSE_INCONSISTENT_EVENT)
+            self.fusion.relocate(*expected, POSE_INCONSISTENT_EVENT, yaw)
         if self.task is not None:  # never sent to that target through that view again
             g = self.task.goal
             self.bus.publish("/events", event(self.bus, TASK_FAILED, {"x": g.x, "y": g.y}))
@@ -669,9 +672,15 @@ class CommunicationNode:
         if jump is not None:  # the new alignment teleports the drone: refuse it, new map
             self.bus.publish("/events", event(self.bus, "alignment_rejected",
                                               {"jump_m": round(jump, 2)}))
-            if rec.anchor is not None:  # (issue 11) and the pose goes back where it held:
-                # on navdata odometry the drone never left (gen-7: 1.2 m carried on to a wall)
-                self.fusion.relocate_xy(rec.anchor.x, rec.anchor.y, "alignment_rejected")
+            # (issue 11) and the pose goes back to where the odometry says (the drone held
+            # there on it): gen-7, 1.2 m carried on to a wall. From the consistency anchor
+            # when there is one (position and yaw), else the hold's own anchor.
+            expected, yaw = self.consistency.expected_xy(), self.consistency.expected_yaw()
+            if expected is not None:
+                self.fusion.relocate(*expected, "alignment_rejected", yaw)
+            elif rec.anchor is not None:
+                self.fusion.relocate(rec.anchor.x, rec.anchor.y, "alignment_rejected",
+                                     rec.anchor.yaw)
             self.bus.publish("/events", event(self.bus, SLAM_RESET, {"alignment_rejected": True}))
             rec.retry(now_ns)
             wp = rec.target()

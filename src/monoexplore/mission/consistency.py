@@ -11,7 +11,9 @@ short window the fused displacement must agree with their integral.
 ``residual = | d_fused - R(yaw offset) d_odometry |`` over the last ``window_s``, where the
 odometry integrates the navdata velocities (heading frame) with the navdata (gyro) yaw and the
 yaw offset is fused yaw - navdata yaw now (the gyro's yaw starts anywhere and drifts slowly).
-Residuals above ``max_residual_m + relative * |d_odometry|`` for ``hold_s`` in a row trip it.
+Residuals above ``max_residual_m + relative * |d_odometry|`` for ``hold_s`` in a row trip it --
+as does a yaw offset that turned by more than ``max_yaw_deg`` (+ the gyro's drift allowance)
+from the anchor's (below): the residual cannot see a wrong yaw, it turns the odometry by it.
 Thresholds from training flights (scripts/tuning/pose_odometry.py; docs/mission.md): airlab
 seed 1 max 0.25 m over 869 windows, gen-16 max 0.34 m; gen-2015's stuck pose 0.5-1.3 m for
 over 100 s before its contact.
@@ -19,9 +21,9 @@ over 100 s before its contact.
 It also keeps an **anchor**: the fused pose at the start of the last window found
 consistent (residual at most half the bound), with the odometry and the yaw offset at that
 moment. ``expected_xy()`` is where the odometry says the drone is now, counted from that
-anchor: after an
+anchor (and ``expected_yaw()`` the gyro's yaw with the anchor's offset): after an
 inconsistency, or when the SLAM's alignment is rejected, the mission moves the fused pose
-there (``StateEstimator.relocate_xy``) instead of carrying the SLAM's error into the next map.
+there (``StateEstimator.relocate``) instead of carrying the SLAM's error into the next map.
 
 A plain object fed by the communication node (inline, deterministic); ``reset`` (the windows,
 not the odometry nor the anchor) whenever the fused pose may jump legitimately (a rescale, a
@@ -45,14 +47,23 @@ class ConsistencyConfig:
     relative: float = 0.2  # + this fraction of the odometry's travel in the window
     hold_s: float = 1.0  # above the bound this long in a row -> inconsistent
     max_nav_gap_s: float = 0.5  # a navdata gap longer than this restarts the window
+    # the fused yaw against the gyro: fused yaw - navdata yaw is constant but for the gyro's
+    # drift (0.002 rad/s bias in the simulator, AR.Drone-like) -- a turn of it is a SLAM
+    # yaw error, which the displacement residual cannot see (it turns the odometry by the
+    # current offset). gen-2015 (22 Dec): the offset went from 14.5 to -24 deg in 8 s while
+    # the pose stuck, and the next map carried the 38 deg into a wall.
+    max_yaw_deg: float = 10.0
+    yaw_drift_degps: float = 0.15  # + this per second since the anchor
 
     def __post_init__(self) -> None:
-        for name in ("window_s", "max_residual_m", "hold_s", "max_nav_gap_s"):
+        for name in ("window_s", "max_residual_m", "hold_s", "max_nav_gap_s", "max_yaw_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"consistency.{name} must be > 0, got {v}")
-        if not (math.isfinite(self.relative) and self.relative >= 0):
-            raise ConfigError(f"consistency.relative must be >= 0, got {self.relative}")
+        for name in ("relative", "yaw_drift_degps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"consistency.{name} must be >= 0, got {v}")
 
 
 class PoseOdometryCheck:
@@ -64,8 +75,11 @@ class PoseOdometryCheck:
         self.config = config or ConsistencyConfig()
         self._odo = (0.0, 0.0)  # cumulative odometry (gyro-yaw frame), kept across resets
         self._nav_t: int | None = None
-        #: (fused x, y, fused yaw - gyro yaw, odometry x, y) at the last consistent window
-        self.anchor: tuple[float, float, float, float, float] | None = None
+        self._nav_yaw = 0.0
+        #: (fused x, y, fused yaw - gyro yaw, odometry x, y, stamp) at the last consistent
+        #: window's start
+        self.anchor: tuple[float, float, float, float, float, int] | None = None
+        self.last_yaw_dev_deg: float | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -75,8 +89,8 @@ class PoseOdometryCheck:
         self._pt: list[int] = []  # fused pose stamps, (x, y, yaw)
         self._pv: list[tuple[float, float, float]] = []
         self._above_since: int | None = None
-        self._start: tuple[tuple[float, float, float], tuple[float, float, float]] = (
-            (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self._start: tuple[tuple[float, float, float], tuple[float, float, float], int] = (
+            (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0)
         self.last_residual: float | None = None
         self.last_travel_m = 0.0
 
@@ -94,7 +108,7 @@ class PoseOdometryCheck:
                 c, s = math.cos(yaw), math.sin(yaw)
                 self._odo = (self._odo[0] + dt * (c * vx - s * vy),
                              self._odo[1] + dt * (s * vx + c * vy))
-        self._nav_t = t_ns
+        self._nav_t, self._nav_yaw = t_ns, yaw
         self._nt.append(t_ns)
         self._nv.append((self._odo[0], self._odo[1], yaw))
         self._trim(self._nt, self._nv, t_ns)
@@ -125,7 +139,7 @@ class PoseOdometryCheck:
             return None
         p0, p1 = self._at(self._pt, self._pv, t0), self._at(self._pt, self._pv, t1)
         n0, n1 = self._at(self._nt, self._nv, t0), self._at(self._nt, self._nv, t1)
-        self._start = (p0, n0)
+        self._start = (p0, n0, t0)
         off = p1[2] - n1[2]
         c, s = math.cos(off), math.sin(off)
         ox, oy = n1[0] - n0[0], n1[1] - n0[1]
@@ -143,10 +157,24 @@ class PoseOdometryCheck:
         """Where the navdata odometry puts the drone now, from the anchor (map frame)."""
         if self.anchor is None:
             return None
-        ax, ay, off, ox, oy = self.anchor
+        ax, ay, off, ox, oy, _ = self.anchor
         dx, dy = self._odo[0] - ox, self._odo[1] - oy
         c, s = math.cos(off), math.sin(off)
         return ax + c * dx - s * dy, ay + s * dx + c * dy
+
+    def expected_yaw(self) -> float | None:
+        """The map yaw the gyro gives now, with the anchor's offset."""
+        if self.anchor is None or self._nav_t is None:
+            return None
+        y = self._nav_yaw + self.anchor[2]
+        return math.atan2(math.sin(y), math.cos(y))
+
+    def _yaw_deviation_deg(self) -> float | None:
+        if self.anchor is None or not self._pv or not self._nv:
+            return None
+        off = self._pv[-1][2] - self._nv[-1][2]
+        d = off - self.anchor[2]
+        return abs(math.degrees(math.atan2(math.sin(d), math.cos(d))))
 
     def update(self, now_ns: int) -> bool:
         cfg = self.config
@@ -154,12 +182,19 @@ class PoseOdometryCheck:
             return False
         r = self.residual()
         self.last_residual = r
-        if r is not None and r <= cfg.max_residual_m / 2:
+        dev = self._yaw_deviation_deg()
+        self.last_yaw_dev_deg = dev
+        yaw_bound = (None if self.anchor is None else cfg.max_yaw_deg
+                     + cfg.yaw_drift_degps * max(now_ns - self.anchor[5], 0) * 1e-9)
+        yaw_ok = dev is None or yaw_bound is None or dev <= yaw_bound / 2
+        if r is not None and r <= cfg.max_residual_m / 2 and yaw_ok:
             # the window's start: a pose the whole window has confirmed (its end may
             # already be the first second of a divergence)
-            (px, py, pyaw), (ox, oy, nyaw) = self._start
-            self.anchor = (px, py, pyaw - nyaw, ox, oy)
-        if r is None or r <= cfg.max_residual_m + cfg.relative * self.last_travel_m:
+            (px, py, pyaw), (ox, oy, nyaw), t0 = self._start
+            self.anchor = (px, py, pyaw - nyaw, ox, oy, t0)
+        disp_bad = r is not None and r > cfg.max_residual_m + cfg.relative * self.last_travel_m
+        yaw_bad = dev is not None and yaw_bound is not None and dev > yaw_bound
+        if not (disp_bad or yaw_bad):
             self._above_since = None
             return False
         if self._above_since is None:

@@ -297,9 +297,10 @@ class FusionNode:
             if e.name in (FusionEvent.RESCALE, FusionEvent.ALIGNED, FusionEvent.RELOCATED):
                 self._publish_cloud()
 
-    def relocate_xy(self, x: float, y: float, why: str) -> None:
-        """The fused x, y (and the current map's alignment) moved to (x, y): an event."""
-        self._emit(self.est.relocate_xy(x, y, self.bus.clock.now_ns(), why))
+    def relocate(self, x: float, y: float, why: str, yaw: float | None = None) -> None:
+        """The fused x, y (and yaw, if given) and the current map's alignment moved: an
+        event (``StateEstimator.relocate``)."""
+        self._emit(self.est.relocate(x, y, self.bus.clock.now_ns(), why, yaw))
 
     def _on_map(self, cloud: PointCloud) -> None:
         self._raw = cloud
