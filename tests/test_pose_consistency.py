@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from monoexplore.errors import ConfigError
 from monoexplore.messages import Event, FlightState, Header, Image, Navdata
 from monoexplore.mission.consistency import ConsistencyConfig, PoseOdometryCheck
+from monoexplore.mission.emergency import RecoveryPhase
 from monoexplore.mission.state_machine import LandingReason, MissionState
 from test_scale_recovery import _comm, _good_frames
 
@@ -211,10 +212,22 @@ def test_a_new_untrusted_map_is_not_a_recovery_but_the_lost_map_or_a_trusted_one
         t = _tick(clock, bus, comm, 0.5, 0, "good", 1)
         t = _tick(clock, bus, comm, 1.0, t, "lost", 1)
         assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
+        fusion.xy = (2.0, -0.3)  # lost 1.5 m from the view that tracked (the test filter
+        # does not fly: the recovery never reaches it)
         fusion.std = std  # None: the new map has no alignment yet
-        _tick(clock, bus, comm, 1.0, t, "good", 2 if new_map else 1)
+        t = _tick(clock, bus, comm, 0.6, t, "good", 2 if new_map else 1)  # still hovering
         assert (comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING) is regained, (
             new_map, std, states)
+    # ... the new map counts once the recovery stands at a candidate (the view that tracked)
+    clock, bus, comm, fusion, states = _comm()
+    t = _tick(clock, bus, comm, 0.5, 0, "good", 1)
+    t = _tick(clock, bus, comm, 1.0, t, "lost", 1)
+    fusion.xy, fusion.std = (2.0, -0.3), None
+    t = _tick(clock, bus, comm, 0.6, t, "good", 2)
+    assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
+    comm.recovery.phase = RecoveryPhase.WAIT
+    _tick(clock, bus, comm, 0.1, t, "good", 2)
+    assert comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING
 
 
 def test_a_fused_yaw_that_turns_away_from_the_gyro_trips_and_expected_yaw_is_the_gyros():

@@ -624,12 +624,14 @@ class CommunicationNode:
     def _recovering(self, now_ns: int) -> None:
         st = self.fusion.current(now_ns)
         # (ours, issue 11) good tracking on the map that was lost, or on any map whose scale
-        # is trusted (an old one relocalised into); a new map the SLAM started meanwhile is
-        # not a recovery -- it was typically begun facing the plain wall that lost tracking,
-        # and "regaining" on it at once skipped the flight back to the view that tracked
-        # (gen-16, training: 0.02 s "recoveries", then 30-40 s of failed scale recovery)
+        # is trusted (an old one relocalised into); on a new map the SLAM started meanwhile
+        # only once the recovery has reached a candidate (its view, its heading): a new map
+        # begun facing the plain wall that lost tracking "regained" at once and skipped the
+        # flight back to the view that tracked (gen-16, training: 0.02 s "recoveries", then
+        # 30-40 s of failed scale recovery on that map)
         regained = self._good >= self.cfg.mission.regained_frames and (
-            self._map_id == self._loss_map_id or self.scale_ok(now_ns))
+            self._map_id == self._loss_map_id or self.scale_ok(now_ns)
+            or self.recovery.phase is RecoveryPhase.WAIT)
         wp = self.recovery.step(now_ns, st.position, st.yaw, regained)
         blind_m = self.odometry_m - self._odom_at_loss
         if blind_m > self.cfg.mission.max_blind_travel_m and not regained:
