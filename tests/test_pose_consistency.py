@@ -134,13 +134,19 @@ def test_a_stuck_pose_with_no_reinit_left_lands_as_lost():
     assert comm.sm.reason is LandingReason.LOST and comm.stop_reason == "pose_inconsistent"
 
 
-def test_a_rescale_event_restarts_the_window():
+def test_a_relocation_restarts_the_window_but_a_rescale_does_not():
     clock, bus, comm, _fusion, states = _comm()
-    t = _run_stuck(comm, bus, clock, 3.5)  # window full, 0.5 s above the bound
-    bus.publish("/events", Event(Header(0, t, "map"), "rescale", {"ratio": 1.2}))
-    t = _run_stuck(comm, bus, clock, 2.0, t)  # the window refills: not yet
+    t = _run_stuck(comm, bus, clock, 3.2)  # window full, 0.2 s above the bound
+    bus.publish("/events", Event(Header(0, t, "map"), "pose_relocated", {"dx_m": 0.1}))
+    t = _run_stuck(comm, bus, clock, 3.0, t)  # the window refills: not yet
     assert states == [] and comm.pose_inconsistencies == 0
-    _run_stuck(comm, bus, clock, 2.5, t)
+    t = _run_stuck(comm, bus, clock, 1.0, t)
+    assert states == ["reinitialising"]
+
+    clock, bus, comm, _fusion, states = _comm()
+    t = _run_stuck(comm, bus, clock, 3.2)
+    bus.publish("/events", Event(Header(0, t, "map"), "rescale", {"ratio": 1.2}))
+    _run_stuck(comm, bus, clock, 0.5, t)  # a rescale is no excuse: the window goes on
     assert states == ["reinitialising"]
 
 
@@ -242,7 +248,8 @@ def test_a_fused_yaw_that_turns_away_from_the_gyro_trips_and_expected_yaw_is_the
     bad = 0.55 + math.radians(20.0)
     ticks = _fly(check, 3.0, (0.2, 0.0), nav_yaw=0.3, map_yaw=bad, t0=t)
     first = next(tt for tt, tr in ticks if tr)
-    assert (first - t) * 1e-9 == pytest.approx(1.0, abs=0.1)  # at once above 10 deg, 1 s hold
+    # at once above 10 deg, then the hold
+    assert (first - t) * 1e-9 == pytest.approx(check.config.hold_s, abs=0.1)
     assert check.last_yaw_dev_deg == pytest.approx(20.0, abs=0.5)
     assert check.expected_yaw() == pytest.approx(0.55, abs=1e-6)  # gyro 0.3 + offset 0.25
 

@@ -96,3 +96,36 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def replay_check(mcap: str, cfg, jumps: frozenset[str] = frozenset({"pose_relocated"})
+                 ) -> list[tuple[float, float | None, float | None]]:
+    """Run :class:`PoseOdometryCheck` with ``cfg`` over a recording as the mission does
+    (windows only in HOVERING and MOVING, restarted on the events named in ``jumps``); the
+    trips:
+    (time from the first pose, residual, yaw deviation). The recording's own mission did
+    whatever it did after a trip: a trip here is where the check *would* have fired."""
+    from monoexplore.mission.consistency import PoseOdometryCheck
+
+    check, trips, state, t0 = PoseOdometryCheck(cfg), [], None, None
+    for m in read_recording(mcap, ["/ekf/pose", "/drone/navdata", "/mission/state", "/events"]):
+        t = m.log_time_ns
+        if m.topic == "/drone/navdata":
+            check.on_nav(t, m.msg.vx_mps, m.msg.vy_mps, m.msg.yaw_rad)
+        elif m.topic == "/mission/state":
+            state = m.msg.detail["to"]
+        elif m.topic == "/events":
+            if m.msg.name in jumps:
+                check.reset()
+        else:
+            t0 = t if t0 is None else t0
+            if state not in ("hovering", "moving"):
+                check.reset()
+                continue
+            R = quat_to_matrix(m.msg.orientation)
+            check.on_pose(t, m.msg.position[0], m.msg.position[1],
+                          math.atan2(R[1, 0], R[0, 0]))
+            if check.update(t):
+                trips.append(((t - t0) * 1e-9, check.last_residual, check.last_yaw_dev_deg))
+                check.reset()
+    return trips

@@ -62,9 +62,10 @@ from monoexplore.mission.state_machine import (
 from monoexplore.mission.tasks import WaypointSequence, task_waypoints, yaw_steps
 
 _E, _S = MissionEvent, MissionState
-#: fusion events after which the fused pose may jump by metres (not an inconsistency)
-_POSE_JUMPS = frozenset({FusionEvent.ALIGNED, FusionEvent.RESCALE, FusionEvent.MAP_RESET,
-                         FusionEvent.RELOCATED})
+#: fusion events after which the fused pose jumps by design: only our own relocation (a
+#: rescale, a new map or a restored alignment must not move the drone's pose: see
+#: mission/consistency.py)
+_POSE_JUMPS = frozenset({FusionEvent.RELOCATED})
 POSE_INCONSISTENT_EVENT = "pose_inconsistent"
 LANDING_TO_FLOOR = "landing_to_floor"  # (issue 11) over a raised surface: fly back, then land
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)

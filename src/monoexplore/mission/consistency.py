@@ -26,8 +26,12 @@ inconsistency, or when the SLAM's alignment is rejected, the mission moves the f
 there (``StateEstimator.relocate``) instead of carrying the SLAM's error into the next map.
 
 A plain object fed by the communication node (inline, deterministic); ``reset`` (the windows,
-not the odometry nor the anchor) whenever the fused pose may jump legitimately (a rescale, a
-new map, an alignment) or the mission leaves the states that fly on the map.
+not the odometry nor the anchor) after a relocation (the one jump the mission makes itself) or
+when the mission leaves the states that fly on the map. Not on a rescale, a new map or a
+restored alignment: none of them should move the drone's own pose by much (a rescale keeps
+the drone's recent position fixed, a new map is aligned to the estimate), and when one does
+it is exactly the error to catch -- gen-2015 (training) relocalised into a kept map whose
+alignment put the drone 0.75 m off, 3 s before a contact.
 """
 
 from __future__ import annotations
@@ -45,7 +49,10 @@ class ConsistencyConfig:
     window_s: float = 3.0  # displacement window
     max_residual_m: float = 0.45  # training max 0.34 m (gen-16), 0.25 m (airlab)
     relative: float = 0.2  # + this fraction of the odometry's travel in the window
-    hold_s: float = 1.0  # above the bound this long in a row -> inconsistent
+    # above the bound this long in a row -> inconsistent; 0.5 s: gen-2015's second contact
+    # came 1.4 s after its relocalisation jump, and 0.5 s gave no extra trip in six
+    # training flights (scripts/tuning/pose_odometry.py: replay_check)
+    hold_s: float = 0.5
     max_nav_gap_s: float = 0.5  # a navdata gap longer than this restarts the window
     # the fused yaw against the gyro: fused yaw - navdata yaw is constant but for the gyro's
     # drift (0.002 rad/s bias in the simulator, AR.Drone-like) -- a turn of it is a SLAM
