@@ -265,3 +265,32 @@ def test_slow_gyro_drift_does_not_trip():
             check.on_pose(t, 0.0, 0.0, yaw_map)
             assert not check.update(t)
     assert check.last_yaw_dev_deg is not None and check.last_yaw_dev_deg < 1.0  # it follows
+
+
+def test_recovery_states_that_restart_each_other_are_bounded():
+    """gen-7 (training, 22 Dec): recovery -> 'regained' on an unscaled map -> scale recovery
+    -> lost -> recovery ... for over 100 s; each state's own timeout restarted every time.
+    Past mission.untrusted_limit_s without a tracked, trusted map: a new map in the air."""
+    clock, bus, comm, fusion, states = _comm()
+    t = _tick(clock, bus, comm, 0.5, 0, "good", 1)  # trusted
+    fusion.std = None  # from now on no map has a trusted scale
+    limit = comm.cfg.mission.untrusted_limit_s
+    cycles = 0
+    while comm.sm.state is not MissionState.REINITIALISING and t < (limit + 20) * 1e9:
+        t = _tick(clock, bus, comm, 2.0, t, "good", 2)  # "regained", then scale recovery
+        t = _tick(clock, bus, comm, 1.0, t, "lost", 2)  # ... which loses tracking again
+        cycles += 1
+    assert comm.sm.state is MissionState.REINITIALISING and cycles >= 3
+    assert limit <= t * 1e-9 <= limit + 3.5
+    assert "scale_recovery" in states and "ptam_tracking_recovering" in states
+
+
+def test_past_the_reinit_budget_the_unbounded_cycle_lands():
+    clock, bus, comm, fusion, _states = _comm(max_reinits=0)
+    t = _tick(clock, bus, comm, 0.5, 0, "good", 1)
+    fusion.std = None
+    while comm.sm.state not in (MissionState.LANDING, MissionState.LANDED) and t < 80e9:
+        t = _tick(clock, bus, comm, 2.0, t, "good", 2)
+        t = _tick(clock, bus, comm, 1.0, t, "lost", 2)
+    assert comm.sm.state is MissionState.LANDING
+    assert comm.stop_reason == "untrusted_too_long" and comm.sm.reason is LandingReason.LOST

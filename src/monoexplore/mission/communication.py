@@ -130,6 +130,7 @@ class CommunicationNode:
         # (ours, issue 11) the fused pose against the navdata odometry while flying on the map
         self.consistency = PoseOdometryCheck(config.consistency)
         self.pose_inconsistencies = 0
+        self._trusted_ns: int | None = None  # last tick on a tracked map with a trusted scale
         self._floor_xy: tuple[float, float] | None = None  # last trusted pose over the floor
         self._land_goal: Waypoint | None = None  # flying there before the land command
         self._land_cmd_ns: int | None = None
@@ -354,6 +355,8 @@ class CommunicationNode:
         self._check_consistency(now_ns)
         if self.sm.state in (_S.HOVERING, _S.MOVING):
             self._note_floor(now_ns)
+        if self._untrusted_too_long(now_ns):
+            return self.sm.state
         handler = {_S.INITIALISING: self._initialising, _S.REINITIALISING: self._initialising,
                    _S.HOVERING: self._hovering,
                    _S.MOVING: self._moving, _S.PTAM_TRACKING_RECOVERING: self._recovering,
@@ -362,6 +365,32 @@ class CommunicationNode:
         if handler is not None:
             handler(now_ns)
         return self.sm.state
+
+    def _untrusted_too_long(self, now_ns: int) -> bool:
+        """(ours, issue 11) Recovery states that keep restarting each other without ever
+        reaching a tracked map with a trusted scale for ``mission.untrusted_limit_s``: a new
+        map in the air (or, past ``max_reinits``, a landing). True if it acted."""
+        st = self.fusion.current(now_ns)
+        if self.sm.state in (_S.INITIALISING, _S.REINITIALISING) or (
+                st.tracking_good and self.scale_ok(now_ns)):
+            self._trusted_ns = now_ns
+            return False
+        if self._trusted_ns is None or self.sm.state not in (
+                _S.PTAM_TRACKING_RECOVERING, _S.SCALE_RECOVERY):
+            return False
+        gap = (now_ns - self._trusted_ns) * 1e-9
+        if gap <= self.cfg.mission.untrusted_limit_s:
+            return False
+        self._trusted_ns = now_ns
+        self._end_blind(now_ns, regained=False)
+        failure = (_E.SCALE_RECOVERY_FAILED if self.sm.state is _S.SCALE_RECOVERY
+                   else _E.RECOVERY_FAILED)
+        if self.reinits >= self.cfg.mission.max_reinits:
+            self._fire(failure, now_ns, untrusted_s=round(gap, 2),
+                       stop_reason="untrusted_too_long")
+        else:
+            self._reinit_or(failure, now_ns, untrusted_s=round(gap, 2))
+        return True
 
     def _check_consistency(self, now_ns: int) -> None:
         """(ours, issue 11) While the mission flies on the map (HOVERING, MOVING), the fused

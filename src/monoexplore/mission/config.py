@@ -116,6 +116,12 @@ class MissionParams:
     # times per mission; each is bounded by control.autoinit.max_attempts and init_timeout_s.
     # Not after the blind-travel limit (the pose is no longer known well enough). 0: land.
     max_reinits: int = 2
+    # (ours, issue 11) the longest stretch in recovery states (tracking recovery, scale
+    # recovery) without a trusted, tracked map before a new map is started (or the drone
+    # lands): each state has its own timeout, but they restart each other -- gen-7
+    # (training, 22 Dec) cycled recovery -> "regained" on an unscaled map -> scale recovery
+    # -> lost for over 100 s. 45 s: one whole scale recovery (40 s) still fits.
+    untrusted_limit_s: float = 45.0
 
     def __post_init__(self) -> None:
         for name in ("min_range_m", "control_period_ms", "ekf_pose_period_ms", "view_period_ms",
@@ -124,7 +130,8 @@ class MissionParams:
                      "recovery_timeout_s", "recovery_spacing_m", "max_blind_travel_m",
                      "recovery_wait_s", "nothing_wait_s", "poor_turn_after_s", "poor_turn_deg",
                      "navdata_land_after_s", "landing_timeout_s", "init_timeout_s",
-                     "land_surface_m", "land_floor_max_m", "land_move_timeout_s"):
+                     "land_surface_m", "land_floor_max_m", "land_move_timeout_s",
+                     "untrusted_limit_s"):
             _check_positive(name, getattr(self, name))
         if not 0.0 <= self.battery_reserve_pct < 100.0:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
