@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
@@ -37,6 +37,7 @@ def _full_nll(lam: float, X: np.ndarray, Y: np.ndarray, sx: float, sy: float) ->
 
 
 @given(st.floats(0.05, 20.0), st.floats(0.01, 1.0), st.floats(0.01, 1.0), st.integers(0, 10**6))
+@example(0.05, 0.2473202753807748, 0.0546875, 96632)  # sxy near 0: the paper's form cancels
 def test_closed_form_is_the_likelihood_minimum(lam_true: float, sx: float, sy: float,
                                                seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -52,7 +53,11 @@ def test_closed_form_is_the_likelihood_minimum(lam_true: float, sx: float, sy: f
     assert lam == pytest.approx(best.x, rel=1e-4)
     assert profile_nll(lam, sxx, syy, sxy, sx, sy) == pytest.approx(
         _full_nll(lam, X, Y, sx, sy), rel=1e-9)
-    assert lam == pytest.approx(_paper_formula(sxx, syy, sxy, sx, sy), rel=1e-9)
+    # the paper's form subtracts nearly equal terms when sxy is small (lam near 0): its
+    # rounding is relative to lam's natural size sqrt(sxx / syy), not to lam (hypothesis
+    # found lam_true 0.05, sx 0.247, sy 0.055, seed 96632: lam 1.39e-4, off by 6.3e-12)
+    assert lam == pytest.approx(_paper_formula(sxx, syy, sxy, sx, sy), rel=1e-9,
+                                abs=1e-9 * math.sqrt(sxx / syy))
 
 
 def test_noise_free_limits_are_the_two_regressions() -> None:
