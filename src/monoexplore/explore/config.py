@@ -261,7 +261,8 @@ class FrontierConfig:
     # from this far, across proven cells: a level camera at the 1.1 m cruise height sees the
     # floor only from ~2.3 m out, so the floor along a wall is proven from the far side of
     # the room, not next to it (gen-5, training: `complete` with the strip along two walls
-    # unknown). At most max_far_looks such looks at one place (0.5 m); () = off.
+    # unknown). A frontier cell is looked at from afar at most max_far_looks times, each look
+    # counting its whole camera cone (planner.far_look_cover); () = off.
     far_view_m: tuple[float, ...] = (2.4, 3.4)
     max_far_looks: int = 2
     # ... each followed by a sideways step this long at the look's heading: the floor view
