@@ -147,28 +147,37 @@ def test_a_far_look_needs_a_line_of_sight_across_proven_cells() -> None:
     assert line_of_sight(see, (45, 40), (57, 40))
 
 
+class _FarLooks:
+    """The wall-strip scene and a far-look counter that does what the planner does."""
+
+    def __init__(self) -> None:
+        from monoexplore.explore.planner import far_look_cover
+
+        self.cover = far_look_cover
+        obstacle, self.unknown, self.pose = _wall_strip_scene()
+        self.maps = planning_maps(GEO, obstacle, self.unknown)
+        self.cfg = ExploreConfig()
+        self.looks = np.zeros(GEO.shape, dtype=np.int16)
+        self.told: list[FrontierPlan] = []
+
+    def _count(self, plan: FrontierPlan) -> None:
+        self.told.append(plan)
+        self.looks += self.cover(GEO, plan, self.cfg)
+
+    def decide(self):
+        return decide_frontier(self.maps, self.unknown, self.pose, self.cfg,
+                               self.looks >= self.cfg.frontier.max_far_looks, self._count)
+
+
 def test_the_dynamic_fallback_counts_far_looks_per_place() -> None:
-    from monoexplore.explore.planner import far_look_cover
-
-    obstacle, unknown, pose = _wall_strip_scene()
-    maps = planning_maps(GEO, obstacle, unknown)
-    cfg = ExploreConfig()
-    looks = np.zeros(GEO.shape, dtype=np.int16)
-    told: list[FrontierPlan] = []
-
-    def count(plan: FrontierPlan) -> None:
-        told.append(plan)
-        looks[...] += far_look_cover(GEO, plan, cfg)
-
+    f = _FarLooks()
     for _ in range(2):
-        d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
-        assert d.kind is DecisionKind.FRONTIER
+        assert f.decide().kind is DecisionKind.FRONTIER
+    told = f.told
     assert len(told) == 2 and told[0].front_cell == told[1].front_cell  # one place twice ...
-    d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
-    assert d.kind is DecisionKind.FRONTIER and told[2].front_cell != told[0].front_cell
+    assert f.decide().kind is DecisionKind.FRONTIER and told[2].front_cell != told[0].front_cell
     # ... then a place the first two looks did not cover, from another cell
-    first = far_look_cover(GEO, told[0], cfg)
-    assert not first[told[2].front_cell]
+    assert not f.cover(GEO, told[0], f.cfg)[told[2].front_cell]
     assert (told[2].row, told[2].col) != (told[0].row, told[0].col)
 
 
@@ -177,25 +186,13 @@ def test_far_looks_from_one_cell_are_bounded() -> None:
     place from the same cell. Looks from any one goal cell stay within max_far_looks."""
     from collections import Counter
 
-    from monoexplore.explore.planner import far_look_cover
-
-    obstacle, unknown, pose = _wall_strip_scene()
-    maps = planning_maps(GEO, obstacle, unknown)
-    cfg = ExploreConfig()
-    looks = np.zeros(GEO.shape, dtype=np.int16)
-    told: list[FrontierPlan] = []
-
-    def count(plan: FrontierPlan) -> None:
-        told.append(plan)
-        looks[...] += far_look_cover(GEO, plan, cfg)
-
+    f = _FarLooks()
     for _ in range(30):
-        d = decide_frontier(maps, unknown, pose, cfg, looks >= cfg.frontier.max_far_looks, count)
-        if d.kind is not DecisionKind.FRONTIER:
+        if f.decide().kind is not DecisionKind.FRONTIER:
             break
-    per_cell = Counter((p.row, p.col) for p in told)
-    assert told and max(per_cell.values()) <= cfg.frontier.max_far_looks
-    assert len(told) < 30  # the strip (8 m) runs out of uncovered places
+    per_cell = Counter((p.row, p.col) for p in f.told)
+    assert f.told and max(per_cell.values()) <= f.cfg.frontier.max_far_looks
+    assert len(f.told) < 30  # the strip (8 m) runs out of uncovered places
 
 
 def test_view_cone_exact_cells() -> None:

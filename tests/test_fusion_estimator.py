@@ -30,8 +30,9 @@ def _bob(k: int) -> CmdVel:
 
 
 def _fly(sc: SynthConfig, seconds: float, plan=_bob, est: StateEstimator | None = None,
-         probe=None):
-    d = SynthDrone(sc)
+         probe=None, drone: SynthDrone | None = None):
+    """Fly ``plan`` for ``seconds`` (a new drone of ``sc``, or go on with ``drone``)."""
+    d = drone or SynthDrone(sc)
     est = est or StateEstimator(CFG)
     events = []
     for k in range(int(seconds / 0.02)):
@@ -177,13 +178,7 @@ def test_recalibrate_height_pulls_a_wrong_slam_height_back() -> None:
     est = StateEstimator(CFG)
 
     def fly(seconds: float) -> list:
-        events = []
-        for k in range(int(seconds / 0.02)):
-            cmd = _bob(k)
-            d.send(cmd)
-            est.on_cmd(cmd, d.t_ns)
-            events += feed(est, d.spin(20 * MS))
-        return events
+        return _fly(d.cfg, seconds, est=est, drone=d)[2]
 
     fly(8.0)
     t_good = est.slam_to_map.t.copy()
@@ -212,13 +207,7 @@ def test_relocate_moves_the_estimate_and_the_current_alignment_together(dyaw: fl
     est = StateEstimator(CFG)
 
     def fly(seconds: float) -> list:
-        events = []
-        for k in range(int(seconds / 0.02)):
-            cmd = _bob(k)
-            d.send(cmd)
-            est.on_cmd(cmd, d.t_ns)
-            events += feed(est, d.spin(20 * MS))
-        return events
+        return _fly(d.cfg, seconds, est=est, drone=d)[2]
 
     fly(8.0)
     st = est.current_state(d.t_ns)
