@@ -193,6 +193,9 @@ class RunReport:
     peak_rss_mb: float | None = None
     flight_realtime_factor: float | None = None
     stage_cpu_ms_per_s: Mapping[str, float] | None = None
+    #: (issue 14) the faults injected into the run (``faults.inject``): each {fault, at_s,
+    #: duration_s, strength}; [] for a run without, None in reports written before the key
+    faults: tuple[Mapping[str, Any], ...] | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
@@ -214,6 +217,7 @@ class RunReport:
         d["collision_events"] = None if events is None else [e.to_dict() for e in events]
         st = self.stage_cpu_ms_per_s
         d["stage_cpu_ms_per_s"] = None if st is None else dict(st)
+        d["faults"] = None if self.faults is None else [dict(f) for f in self.faults]
         return d
 
     @classmethod
@@ -249,6 +253,9 @@ def _check_field(name: str, value: Any) -> Any:
         return _as_curve(name, value)
     if name == "stage_cpu_ms_per_s":
         return None if value is None else _as_stage_table(name, value)
+    if name == "faults":
+        return None if value is None else tuple(
+            _as_fault(f"{name}[{i}]", f) for i, f in enumerate(_as_list(name, value)))
     if name == "collision_events":
         return None if value is None else tuple(
             Collision.parse(f"{name}[{i}]", e) for i, e in enumerate(_as_list(name, value)))
@@ -272,6 +279,17 @@ def _check_field(name: str, value: Any) -> Any:
     if base is float:
         return _check_number(name, value, unit=name in _UNIT_INTERVAL)
     raise AssertionError(f"RunReport.{name}: no check for {hint}")  # a new key needs one
+
+
+def _as_fault(name: str, value: Any) -> types.MappingProxyType:
+    """One injected fault: {fault: name, at_s, duration_s, strength} (numbers finite)."""
+    keys = {"fault", "at_s", "duration_s", "strength"}
+    if not isinstance(value, Mapping) or set(value) != keys:
+        raise ReportError(name, f"expected an object with keys {sorted(keys)}, got {value!r}")
+    out = {"fault": _check_text(f"{name}.fault", value["fault"])}
+    for k in ("at_s", "duration_s", "strength"):
+        out[k] = _check_number(f"{name}.{k}", value[k], unit=False)
+    return types.MappingProxyType(out)
 
 
 def _as_stage_table(name: str, value: Any) -> types.MappingProxyType:

@@ -18,6 +18,7 @@ import yaml
 from monoexplore.bus import EncodeOptions, RecorderConfig
 from monoexplore.config import from_mapping, to_mapping
 from monoexplore.control.config import ControlConfig, TargetConfig
+from monoexplore.drone.faults import FaultSpec
 from monoexplore.errors import ConfigError
 from monoexplore.explore.blank_view import BlankViewConfig
 from monoexplore.explore.config import ExploreConfig
@@ -160,6 +161,10 @@ class FaultConfig:
     blackout_start_s: float | None = None  # camera frames black from this flight time ...
     blackout_duration_s: float = 2.0  # ... for this long
     slam_reset_s: float | None = None  # drop the SLAM map at this flight time (a map reset)
+    # (issue 14) faults on the drone's messages and commands (drone/faults.py), scheduled by
+    # flight time, e.g. {kind: frame_drop, at_s: 30, duration_s: 20, strength: 0.3}
+    inject: tuple[FaultSpec, ...] = ()
+    seed: int = 0  # of the random faults (drops, NaNs, spikes, jitter)
 
     def __post_init__(self) -> None:
         _check_positive("faults.blackout_duration_s", self.blackout_duration_s)

@@ -24,6 +24,7 @@ import numpy as np
 from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import PidController, Waypoint
 from monoexplore.control.pid import to_body
+from monoexplore.drone.faults import FaultyDrone
 from monoexplore.drone.interface import Drone
 from monoexplore.explore import DronePose, Planner
 from monoexplore.explore.blank_view import BlankViewConfig, blank_fraction
@@ -59,6 +60,7 @@ BLANK_VIEW_CONFLICT = "blank_view_conflict"  # a plain surface seen where the ma
 BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking lost
 BLIND_TURN_END = "blind_turn_end"  # ... and ended: tracking regained, or the recovery starts
 LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look there again
+FAULT = "fault"  # (issue 14) an injected fault started or ended (faults.inject)
 
 
 def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
@@ -69,10 +71,14 @@ class DroneNode:
     """The drone (simulator or hardware) on the bus, with optional camera blackout injection."""
 
     def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None) -> None:
-        self.bus, self.drone, self.faults = bus, drone, faults or FaultConfig()
+        self.faults = faults or FaultConfig()
+        # (issue 14) scheduled faults on the messages and commands: the nodes see a bad day
+        self.injector = (FaultyDrone(drone, self.faults.inject, self.faults.seed)
+                         if self.faults.inject else None)
+        self.bus, self.drone = bus, (self.injector or drone)
         self.takeoff_ns: int | None = None
         self._reset_done = False
-        bus.subscribe("/cmd_vel", drone.send)
+        bus.subscribe("/cmd_vel", self.drone.send)
         bus.subscribe("/events", self._on_event)
 
     def _on_event(self, e: Event) -> None:
@@ -110,6 +116,10 @@ class DroneNode:
             if isinstance(m, Image) and self.blacked_out(m.header.stamp_ns):
                 m = Image(m.header, np.zeros_like(m.data))
             self.bus.publish(_TOPIC[type(m)], m)
+        if self.injector is not None:
+            for tr in self.injector.transitions():
+                self.bus.publish("/events", Event(Header(0, tr.stamp_ns, "base_link"), FAULT, {
+                    **tr.spec.describe(), "started": tr.started}))
 
 
 def pose_from_T(T: np.ndarray, header: Header) -> PoseStamped:
