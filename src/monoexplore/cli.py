@@ -495,7 +495,48 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--max-flight-time", type=float, default=None, metavar="T")
     b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_explore)
+
+    b = bsub.add_parser("faults", help="one mission per (fault, room, seed): the reliability "
+                        "matrix (issue 14)")
+    b.add_argument("--rooms", default="airlab",
+                   help="comma-separated rooms: names, paths, gen:N, ranges gen:A-B")
+    b.add_argument("--faults", default="all", help="all, or a comma list of catalogue names")
+    b.add_argument("--seeds", type=_seeds, default=[1], help="N (= 1..N) or a list 1,2,3")
+    b.add_argument("--at", type=float, default=40.0, metavar="S",
+                   help="flight time at which each fault starts (s)")
+    b.add_argument("--json", default=None)
+    b.add_argument("--out", default="runs/bench_faults")
+    b.add_argument("--jobs", type=_nonnegative_int, default=2,
+                   help="parallel missions (<= cores; 0 = inline)")
+    b.add_argument("--force", action="store_true", help="write over a folder that holds files")
+    b.add_argument("--max-flight-time", type=float, default=120.0, metavar="T")
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    b.set_defaults(func=cmd_bench_faults)
     return p
+
+
+def cmd_bench_faults(args: argparse.Namespace) -> int:
+    import math
+
+    from monoexplore.bench.faults import bench_faults, fault_names
+    from monoexplore.errors import ConfigError
+    from monoexplore.world import expand_room_specs
+
+    for flag, v in (("--at", args.at), ("--max-flight-time", args.max_flight_time)):
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"{flag} must be a positive number of seconds, got {v}")
+    rooms = expand_room_specs(args.rooms.split(","))
+    names = fault_names(args.faults)
+    _out_dir(args.out, args.force)
+    result = bench_faults(rooms, names, args.seeds, args.json, args.out, jobs=args.jobs,
+                          max_flight_time_s=args.max_flight_time, at_s=args.at,
+                          config_path=args.config)
+    print(result["table"])
+    bad = [r for r in result["runs"] if r["unhandled_exception"] or not r["report_written"]
+           or not r["recording_ok"] or (r["collisions"] or 0) > 0]
+    for r in bad:
+        print(f"not clean: {r}", file=sys.stderr)
+    return 0 if not bad else 1
 
 
 def run(args: argparse.Namespace) -> int:

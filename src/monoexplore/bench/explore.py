@@ -11,6 +11,7 @@ still gets its row: ``outcome: "failed"``, the error text, null metrics. A null 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -210,10 +211,12 @@ def _attempt(spec: RunSpec, run: Callable[[], str],
         if isinstance(exc, KeyboardInterrupt) and interrupt is not None:
             interrupt.event.set()  # a mission stopped on Ctrl-C: start no other
         written = spec.out / "report.json"
-        if written.is_file():  # it landed and reported before stopping (outcome aborted)
-            with contextlib.suppress(Exception):
+        if written.is_file():  # it landed and reported before stopping (outcome aborted);
+            with contextlib.suppress(Exception):  # the row keeps the exception's text
                 report = load_report(written)
-                return row_from_report(spec, report), report
+                row = dataclasses.replace(row_from_report(spec, report),
+                                          error=describe_error(exc))
+                return row, report
         return failed_row(spec, exc), None
     return row_from_report(spec, report), report
 

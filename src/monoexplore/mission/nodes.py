@@ -26,6 +26,7 @@ from monoexplore.control import PidController, Waypoint
 from monoexplore.control.pid import to_body
 from monoexplore.drone.faults import FaultyDrone
 from monoexplore.drone.interface import Drone
+from monoexplore.errors import SensorError
 from monoexplore.explore import DronePose, Planner
 from monoexplore.explore.blank_view import BlankViewConfig, blank_fraction
 from monoexplore.explore.config import RayEnds
@@ -61,6 +62,7 @@ BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking
 BLIND_TURN_END = "blind_turn_end"  # ... and ended: tracking regained, or the recovery starts
 LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look there again
 FAULT = "fault"  # (issue 14) an injected fault started or ended (faults.inject)
+FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
 
 def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
@@ -190,6 +192,7 @@ class SlamNode:
         self._seen_ns = -(10**18)
         self.max_lag_ns = max_mapping_lag_ns
         self.track_ms: list[float] = []
+        self.rejected_frames = 0  # frames the SLAM refused (wrong size, stamp out of order)
         self.mapper_waits, self.mapper_wait_s = 0, 0.0
         self._backlog_since: int | None = None
         self.last: TrackResult | None = None
@@ -221,7 +224,15 @@ class SlamNode:
     def _on_image(self, img: Image) -> None:
         self._bound_mapping_lag()
         t0 = time.perf_counter()
-        r = self.slam.process(img)
+        try:
+            r = self.slam.process(img)
+        except SensorError as exc:  # (issue 14) a frame the SLAM cannot take (wrong size,
+            # a stamp out of order): dropped and said, never the end of the mission -- a
+            # garbage frame of the wrong size stopped the loop before (bench faults)
+            self.rejected_frames += 1
+            self.bus.publish("/events", event(self.bus, FRAME_REJECTED, {
+                "reason": str(exc), "stamp_ns": int(img.header.stamp_ns)}))
+            return
         self.track_ms.append((time.perf_counter() - t0) * 1e3)
         self.last, self._seq = r, self._seq + 1
         h = Header(self._seq, r.stamp_ns, "slam")
