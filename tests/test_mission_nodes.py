@@ -268,6 +268,34 @@ def test_control_climbs_when_the_altimeter_says_it_skims_a_surface():
     assert ctl.low_climbs == 1
 
 
+def test_control_never_climbs_above_the_height_ceiling():
+    """gen-3001 (fresh test grid, 22 Dec): the drone was pressed against a 2.9 m ceiling 42
+    times while the PID kept climbing; above max_height_m (the altimeter's own height) it
+    descends whatever the target and the estimate say."""
+    from monoexplore.messages import Altimeter
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    sent: list[CmdVel] = []
+    bus.subscribe("/cmd_vel", sent.append)
+    ctl = ControlNode(bus, FakeFusion(), PidController(), max_height_m=2.1)
+    ctl.hold(Waypoint(0.0, 0.0, 3.0, 0.0), 0)  # a target above the ceiling: PID climbs
+    bus.publish("/drone/navdata", nav(0, state=FlightState.FLYING))
+    bus.publish("/drone/altimeter", Altimeter(Header(0, 0, "sonar"), 2.0))
+    ctl.tick(0)
+    assert sent[-1].linear_z > 0.0 and ctl.high_descents == 0  # below the ceiling: as is
+    bus.publish("/drone/altimeter", Altimeter(Header(0, 1, "sonar"), 2.2))
+    ctl.tick(1)
+    assert sent[-1].linear_z == -0.2 and ctl.high_descents == 1
+    ctl.hold(Waypoint(0.0, 0.0, 0.5, 0.0), 2)  # a descent already: left alone
+    ctl.tick(2)
+    assert sent[-1].linear_z < -0.2 and ctl.high_descents == 1
+    free = ControlNode(bus, FakeFusion(), PidController())  # no ceiling configured
+    free.hold(Waypoint(0.0, 0.0, 3.0, 0.0), 3)
+    bus.publish("/drone/navdata", nav(3, state=FlightState.FLYING))  # its liveness sees it
+    assert free.tick(3).linear_z > 0.0 and free.high_descents == 0
+
+
 class _LaggingSlam:
     """A SLAM stand-in whose mapper backlog the test scripts; records waits."""
 

@@ -65,6 +65,13 @@ class MissionParams:
     battery_reserve_pct: float = 20.0  # land at this battery level (outcome "battery")
     max_flight_time_s: float | None = None  # land after this (outcome "time_limit")
     min_range_m: float = 0.45  # altimeter below this in flight: climb (never skim a desk top)
+    # (ours, issue 11) a height ceiling on the altimeter's own height (range + the surface
+    # below): above it the controller never climbs, it descends. The fresh test grid of
+    # 22 Dec (gen-3001) pressed the drone against a 2.9 m ceiling 42 times: the SLAM's
+    # height fought the altimeter's, the PID's derivative chattered and its asymmetric
+    # limits turned the chatter into a climb. 2.1 m: above the scale recovery's 2.0 m, below
+    # every ceiling the generator draws (>= 2.4 m) less the hull.
+    max_height_m: float = 2.1
     # (ours, issue 11) tasks fly at this height (None: wherever autoInit ended, 1.1-1.5 m);
     # raycast.clear_max_height_m (0.9 m) proves cells navigable for this height
     cruise_height_m: float | None = 1.1
@@ -125,7 +132,8 @@ class MissionParams:
     untrusted_limit_s: float = 45.0
 
     def __post_init__(self) -> None:
-        for name in ("min_range_m", "control_period_ms", "ekf_pose_period_ms", "view_period_ms",
+        for name in ("min_range_m", "max_height_m", "control_period_ms", "ekf_pose_period_ms",
+                     "view_period_ms",
                      "cloud_period_ms", "max_mapping_lag_ms", "step_m", "yaw_step_deg",
                      "pass_dist_m", "pass_yaw_deg", "task_timeout_s", "image_stale_s",
                      "recovery_timeout_s", "recovery_spacing_m", "max_blind_travel_m",

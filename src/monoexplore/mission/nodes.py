@@ -371,8 +371,9 @@ class ControlNode:
     """The PID on the predicted state; hover when there is no target, or navdata is stale."""
 
     def __init__(self, bus: Bus, fusion: FusionNode, pid: PidController,
-                 min_range_m: float = 0.45) -> None:
+                 min_range_m: float = 0.45, max_height_m: float | None = None) -> None:
         self.bus, self.fusion, self.pid, self.min_range_m = bus, fusion, pid, min_range_m
+        self.max_height_m = max_height_m  # (ours) never climb above this (altimeter height)
         self.live = Liveness(bus, ["/drone/navdata"])
         self.altimeter: Latest = bus.subscribe_latest("/drone/altimeter")
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
@@ -384,7 +385,7 @@ class ControlNode:
         self._anchor = np.zeros(2)
         self._nav_t: int | None = None
         bus.subscribe("/drone/navdata", self._integrate_odometry)
-        self.stale_hovers = self.low_climbs = 0
+        self.stale_hovers = self.low_climbs = self.high_descents = 0
 
     def _integrate_odometry(self, n: Navdata) -> None:
         t = n.header.stamp_ns
@@ -416,6 +417,17 @@ class ControlNode:
         flying = n is not None and n.state in (FlightState.FLYING, FlightState.HOVERING)
         return flying and a is not None and np.isfinite(a.range_m) and a.range_m < (
             self.min_range_m)
+
+    def _too_high(self, now_ns: int) -> bool:
+        """The altimeter's own height (its range plus the surface below, as the filter keeps
+        it) is above ``max_height_m``, while flying: whatever the estimate says, no climb."""
+        a, n = self.altimeter.msg, self.nav.msg
+        if self.max_height_m is None or a is None or not np.isfinite(a.range_m) or n is None:
+            return False
+        if n.state not in (FlightState.FLYING, FlightState.HOVERING):
+            return False
+        surface = self.fusion.predicted(now_ns).ground_elevation_m
+        return a.range_m + surface > self.max_height_m
 
     def hold(self, wp: Waypoint, now_ns: int, climb: float | None = None,
              hover_xy: bool = False) -> None:
@@ -457,6 +469,9 @@ class ControlNode:
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
             cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
+        elif self._too_high(now_ns) and cmd.linear_z > -0.2:
+            self.high_descents += 1
+            cmd = CmdVel(cmd.linear_x, cmd.linear_y, -0.2, cmd.angular_z)
         self.bus.publish("/cmd_vel", cmd)
         return cmd
 
