@@ -26,7 +26,7 @@ import numpy as np
 from monoexplore.errors import SensorError
 from monoexplore.fusion.alignment import Similarity, is_rigid_transform
 from monoexplore.fusion.config import AltitudeSource, FusionConfig
-from monoexplore.fusion.core import FilterCore, NavSample
+from monoexplore.fusion.core import FilterCore, NavSample, wrap
 from monoexplore.fusion.delay import (
     CommandHistory,
     MeasurementQueue,
@@ -41,6 +41,7 @@ from monoexplore.fusion.types import (
     EstimatorMode,
     FilterState,
     FusionEvent,
+    S,
     SlamObservation,
     TrackingQuality,
 )
@@ -158,8 +159,7 @@ class StateEstimator:
                 and (yaw is None or math.isfinite(yaw))):
             return []
         ox, oy = float(ahead.x[0]), float(ahead.x[1])
-        dyaw = 0.0 if yaw is None else math.atan2(math.sin(yaw - ahead.x[8]),
-                                                 math.cos(yaw - ahead.x[8]))
+        dyaw = 0.0 if yaw is None else wrap(yaw - float(ahead.x[S.YAW]))
         # the committed core (a little older) gets the same rigid move about (ox, oy)
         c, s_ = math.cos(dyaw), math.sin(dyaw)
         core = self.committed
@@ -175,8 +175,7 @@ class StateEstimator:
         if lp is None:
             self.link.relocate((ox, oy), (float(x), float(y)), dyaw)
         else:
-            link_dyaw = 0.0 if yaw is None else math.atan2(math.sin(yaw - lp[5]),
-                                                          math.cos(yaw - lp[5]))
+            link_dyaw = 0.0 if yaw is None else wrap(yaw - float(lp[5]))
             self.link.relocate((float(lp[0]), float(lp[1])), (float(x), float(y)), link_dyaw)
         self._ahead_valid = False
         return [self._event(FusionEvent.RELOCATED, stamp_ns, {

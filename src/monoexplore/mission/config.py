@@ -18,7 +18,7 @@ import yaml
 from monoexplore.bus import EncodeOptions, RecorderConfig
 from monoexplore.config import from_mapping, to_mapping
 from monoexplore.control.config import ControlConfig, TargetConfig
-from monoexplore.drone.faults import FaultSpec
+from monoexplore.drone.faults import FaultKind, FaultSpec
 from monoexplore.errors import ConfigError
 from monoexplore.explore.blank_view import BlankViewConfig
 from monoexplore.explore.config import ExploreConfig
@@ -176,6 +176,15 @@ class FaultConfig:
 
     def __post_init__(self) -> None:
         _check_positive("faults.blackout_duration_s", self.blackout_duration_s)
+        self.scheduled()  # the blackout as a FaultSpec: its checks apply here
+
+    def scheduled(self) -> tuple[FaultSpec, ...]:
+        """Every fault on the drone's messages: ``inject`` plus the blackout fields (the
+        ``--blackout-at`` flag) as a ``camera_blackout`` -- one mechanism for both."""
+        if self.blackout_start_s is None:
+            return self.inject
+        return (*self.inject, FaultSpec(FaultKind.CAMERA_BLACKOUT, self.blackout_start_s,
+                                        self.blackout_duration_s))
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 from monoexplore.errors import ConfigError
+from monoexplore.geometry.transforms import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -173,15 +174,13 @@ class PoseOdometryCheck:
         """The map yaw the gyro gives now, with the anchor's offset."""
         if self.anchor is None or self._nav_t is None:
             return None
-        y = self._nav_yaw + self.anchor[2]
-        return math.atan2(math.sin(y), math.cos(y))
+        return float(wrap_angle(self._nav_yaw + self.anchor[2]))
 
     def _yaw_deviation_deg(self) -> float | None:
         if self.anchor is None or not self._pv or not self._nv:
             return None
         off = self._pv[-1][2] - self._nv[-1][2]
-        d = off - self.anchor[2]
-        return abs(math.degrees(math.atan2(math.sin(d), math.cos(d))))
+        return abs(math.degrees(float(wrap_angle(off - self.anchor[2]))))
 
     def update(self, now_ns: int) -> bool:
         cfg = self.config

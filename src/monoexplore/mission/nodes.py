@@ -70,13 +70,15 @@ def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -
 
 
 class DroneNode:
-    """The drone (simulator or hardware) on the bus, with optional camera blackout injection."""
+    """The drone (simulator or hardware) on the bus, with optional fault injection."""
 
     def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None) -> None:
         self.faults = faults or FaultConfig()
-        # (issue 14) scheduled faults on the messages and commands: the nodes see a bad day
-        self.injector = (FaultyDrone(drone, self.faults.inject, self.faults.seed)
-                         if self.faults.inject else None)
+        # (issue 14) scheduled faults on the messages and commands (the camera blackout
+        # among them): the nodes see a bad day
+        scheduled = self.faults.scheduled()
+        self.injector = (FaultyDrone(drone, scheduled, self.faults.seed)
+                         if scheduled else None)
         self.bus, self.drone = bus, (self.injector or drone)
         self.takeoff_ns: int | None = None
         self._reset_done = False
@@ -95,13 +97,6 @@ class DroneNode:
         elif action == "emergency":  # the operator's Emergency: cut the motors
             self.drone.emergency()
 
-    def blacked_out(self, stamp_ns: int) -> bool:
-        f = self.faults
-        if f.blackout_start_s is None or self.takeoff_ns is None:
-            return False
-        t = (stamp_ns - self.takeoff_ns) * 1e-9 - f.blackout_start_s
-        return 0.0 <= t < f.blackout_duration_s
-
     def _inject_reset(self) -> None:
         """The ``slam_reset_s`` fault: the SLAM loses its map once, as after a failed
         relocalisation (new map id, no scale, no alignment)."""
@@ -115,8 +110,6 @@ class DroneNode:
     def step(self, duration_ns: int) -> None:
         self._inject_reset()
         for m in self.drone.spin(duration_ns):
-            if isinstance(m, Image) and self.blacked_out(m.header.stamp_ns):
-                m = Image(m.header, np.zeros_like(m.data))
             self.bus.publish(_TOPIC[type(m)], m)
         if self.injector is not None:
             for tr in self.injector.transitions():
@@ -413,18 +406,20 @@ class ControlNode:
     def _too_low(self) -> bool:
         """The ultrasound (a sensor, not the estimate) says the hull is about to skim whatever
         is below (a desk top), while flying."""
-        a, n = self.altimeter.msg, self.nav.msg
-        flying = n is not None and n.state in (FlightState.FLYING, FlightState.HOVERING)
-        return flying and a is not None and np.isfinite(a.range_m) and a.range_m < (
+        a = self.altimeter.msg
+        return self._flying() and a is not None and np.isfinite(a.range_m) and a.range_m < (
             self.min_range_m)
+
+    def _flying(self) -> bool:
+        n = self.nav.msg
+        return n is not None and n.state in (FlightState.FLYING, FlightState.HOVERING)
 
     def _too_high(self, now_ns: int) -> bool:
         """The altimeter's own height (its range plus the surface below, as the filter keeps
         it) is above ``max_height_m``, while flying: whatever the estimate says, no climb."""
-        a, n = self.altimeter.msg, self.nav.msg
-        if self.max_height_m is None or a is None or not np.isfinite(a.range_m) or n is None:
-            return False
-        if n.state not in (FlightState.FLYING, FlightState.HOVERING):
+        a = self.altimeter.msg
+        if (self.max_height_m is None or a is None or not np.isfinite(a.range_m)
+                or not self._flying()):
             return False
         surface = self.fusion.predicted(now_ns).ground_elevation_m
         return a.range_m + surface > self.max_height_m

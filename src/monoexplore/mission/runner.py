@@ -295,7 +295,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                     failure = _emergency_landing(mission)
         record = _record(mission, room_obj.name, seed, strategy, wall)
         record = dataclasses.replace(record, stage_cpu_ms_per_s=stage_cpu, faults=tuple(
-            f.describe() for f in cfg.faults.inject))
+            f.describe() for f in cfg.faults.scheduled()))
     except BaseException as exc:
         error = exc
         if failure is not None:  # still leave a report (outcome aborted) behind
