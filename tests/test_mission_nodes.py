@@ -4,6 +4,7 @@ exploration node's Strategy exchange, and the communication node's landing rules
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
@@ -52,10 +53,16 @@ def fstate(t_ns=0) -> FilterState:
 
 
 class FakeFusion:
+    def __init__(self) -> None:
+        self.altitude_checks = 0
+
     def predicted(self, now_ns):
         return fstate(now_ns)
 
     current = predicted
+
+    def check_altitude(self, cfg) -> None:  # the thesis's check before each planning step
+        self.altitude_checks += 1
 
 
 def test_control_hovers_when_navdata_is_stale():
@@ -412,3 +419,35 @@ def test_the_fallback_landing_trusts_navdata_only() -> None:
     assert drone.landing and drone.sent == [CmdVel()]
     assert drone.spins == 4  # stopped at the first LANDED navdata, not at the timeout
     assert comm.touchdown_ns == 123 and comm.sm.reason is not None
+
+
+class _WrongVzFusion:
+    """The filter's vertical velocity badly wrong (-3 m/s) while the drone hovers: what
+    gen-3001's filter read after a scale recovery while it climbed at +0.5 m/s."""
+
+    def predicted(self, now_ns):
+        s = fstate(now_ns)
+        x = s.x.copy()
+        x[5] = -3.0
+        return FilterState(now_ns, x, s.P, s.mode, s.tracking, s.scale, s.scale_accuracy,
+                           s.scale_std, s.ground_elevation_m, s.altimeter_range_m)
+
+    current = predicted
+
+
+def test_the_climb_derivative_uses_the_measured_vertical_speed():
+    """Holding the height it is at: on the filter's vz the derivative alone commands a full
+    climb (0.1 x 3 m/s, then x rise factor 2.5); on the navdata's measured vz (0) nothing."""
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    on_filter = ControlNode(bus, _WrongVzFusion(), PidController())
+    on_navdata = ControlNode(bus, _WrongVzFusion(), PidController(), vz_from_navdata=True)
+    bus.publish("/drone/navdata", nav(0, state=FlightState.FLYING))  # vz 0
+    for ctl in (on_filter, on_navdata):
+        ctl.hold(Waypoint(0.0, 0.0, 1.0, 0.0), 0)  # where the estimate is
+    assert on_filter.tick(0).linear_z == pytest.approx(0.75)
+    assert on_navdata.tick(0).linear_z == pytest.approx(0.0, abs=1e-12)
+    nan_vz = Navdata(Header(0, 1, "base_link"), 0, 0, 0, 0, 0, float("nan"), 1.0, 90.0,
+                     FlightState.FLYING)
+    bus.publish("/drone/navdata", nan_vz)  # no measured vz: the filter's, as before
+    assert on_navdata.tick(1).linear_z == pytest.approx(0.75)

@@ -130,8 +130,10 @@ def test_station_mode_waits_on_the_ground_for_takeoff_then_for_start():
     comm.tick(0)
     assert strategies == [] and comm.phase is OperatorPhase.READY
     comm.request(_C.START, CommandSource.STATION)
+    assert comm.fusion.altitude_checks == 0
     comm.tick(0)
     assert comm.phase is OperatorPhase.EXPLORING and len(strategies) == 1
+    assert comm.fusion.altitude_checks == 1  # thesis §5.3: checked before the planning step
 
 
 def _status(t_ns: int, good: bool) -> Event:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from scipy import ndimage
 
 from monoexplore.bus import Bus
 from monoexplore.bus.reader import read_recording
@@ -56,7 +57,9 @@ def overrides(pairs: list[str]) -> dict:
 
 
 def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200,
-               floor: FloorViewConfig | None = None, until_s: float | None = None) -> Planner:
+               floor: FloorViewConfig | None = None, until_s: float | None = None
+               ) -> tuple[Planner, tuple[float, float] | None]:
+    """The replayed planner and the last fused (x, y) of the replay."""
     clock = SimClock()
     bus = Bus(clock, mission_registry())
     planner = Planner(cfg)
@@ -68,21 +71,44 @@ def replay_run(mcap: Path, cfg: ExploreConfig, view_period_ms: int = 200,
         topics = (*TOPICS, "/drone/image")  # recomputed from the recorded frames
     node = ExplorationNode(bus, planner, view_period_ms * 1_000_000)
     node.active = True  # the recorded mission asked for its first task after autoInit
-    t0 = None
+    t0, xy = None, None
     for m in read_recording(mcap, topics):
         t0 = m.log_time_ns if t0 is None else t0
         if until_s is not None and (m.log_time_ns - t0) * 1e-9 > until_s:
             break
         clock.set_ns(max(clock.now_ns(), m.log_time_ns))
         bus.publish(m.topic, m.msg)
-    return planner
+        if m.topic == "/ekf/pose":
+            xy = (float(m.msg.position[0]), float(m.msg.position[1]))
+    return planner, xy
 
 
-def score(room, planner: Planner) -> dict:
+def reachable_m2(planner: Planner, xy: tuple[float, float] | None) -> float | None:
+    """Floor area the planner's path rule reaches from ``xy`` (the last fused pose): cells
+    free or flown, ``targets.path_clearance_m`` from obstacles and
+    ``targets.path_unknown_clearance_m`` from unknown space (or as close as ``xy`` is),
+    8-connected to it -- where a frontier may be flown to. None without a pose."""
+    if xy is None:
+        return None
+    maps, t = planner.maps(), planner.config.targets
+    start = maps.geometry.cell_of(*xy)
+    if not maps.geometry.inside(*start):
+        return 0.0
+    free = (maps.known_free | maps.visited) & ~maps.obstacle
+    trav = (free & (maps.dist_obj_m >= min(t.path_clearance_m, maps.dist_obj_m[start]))
+            & (maps.dist_unk_m >= min(t.path_unknown_clearance_m, maps.dist_unk_m[start])))
+    trav[start] = True
+    labels, _ = ndimage.label(trav, structure=np.ones((3, 3), bool))
+    return round(float((labels == labels[start]).sum()) * maps.geometry.resolution_m**2, 2)
+
+
+def score(room, planner: Planner, xy: tuple[float, float] | None = None) -> dict:
     ev = GridEvaluator(room, tuple(room.start.position), room.start.yaw)
     m = ev(planner.occupancy_msg(Header(0, 0, "map")))
     return {"coverage": round(m.coverage, 4), "free_precision": round(m.free_precision, 4),
-            "occupied_precision": round(m.occupied_precision, 4)}
+            "occupied_precision": round(m.occupied_precision, 4),
+            "proven_free_m2": round(planner.proven_free_m2(), 2),
+            "reachable_m2": reachable_m2(planner, xy)}
 
 
 def main() -> None:
@@ -103,8 +129,8 @@ def main() -> None:
     room = load_room(args.room)
     rows = []
     for run in args.runs:
-        planner = replay_run(run / "run.mcap", cfg, floor=floor, until_s=args.until)
-        row = {"run": str(run), **score(room, planner)}
+        planner, xy = replay_run(run / "run.mcap", cfg, floor=floor, until_s=args.until)
+        row = {"run": str(run), **score(room, planner, xy)}
         if args.png:
             out = args.png if len(args.runs) == 1 else args.png.with_name(
                 f"{args.png.stem}-{run.name}.png")

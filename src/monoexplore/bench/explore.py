@@ -155,7 +155,7 @@ def _run_in_worker(args: tuple[str, str, int, str, float | None, str | None]) ->
 NOT_RUN = "not run: the grid was interrupted"
 
 
-class _Interrupt:
+class Interrupt:
     """Ctrl-C / SIGTERM during a grid: no further mission starts, every running one is told
     to land (SIGINT: it lands and writes its report, outcome ``aborted``), and the summary
     of what ran is still written. One per grid."""
@@ -184,7 +184,7 @@ class _Interrupt:
                     os.kill(proc.pid, signal.SIGINT)
 
 
-def _run_isolated(spec: RunSpec, interrupt: _Interrupt | None = None) -> str:
+def _run_isolated(spec: RunSpec, interrupt: Interrupt | None = None) -> str:
     """One mission in a fresh process of its own (spawned: a fresh GL context; a worker that
     dies takes no other run with it; ``peak_rss_mb`` is this run's)."""
     if interrupt is not None and interrupt.event.is_set():
@@ -202,7 +202,7 @@ def _run_isolated(spec: RunSpec, interrupt: _Interrupt | None = None) -> str:
 
 
 def _attempt(spec: RunSpec, run: Callable[[], str],
-             interrupt: _Interrupt | None = None) -> tuple[RunRow, RunReport | None]:
+             interrupt: Interrupt | None = None) -> tuple[RunRow, RunReport | None]:
     if interrupt is not None and interrupt.event.is_set():
         return failed_row(spec, RunFailed(NOT_RUN)), None
     try:
@@ -228,7 +228,7 @@ def _progress(i: int, n: int, row: RunRow) -> None:
 
 
 def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False,
-             interrupt: _Interrupt | None = None) -> list[tuple[RunRow, RunReport | None]]:
+             interrupt: Interrupt | None = None) -> list[tuple[RunRow, RunReport | None]]:
     """Every run of ``grid``, in grid order: inline for ``jobs == 0`` (debugging, tests), else
     each in its own process, ``jobs`` at a time (at most one per core). After an
     ``interrupt`` the runs not started are rows that say so (``NOT_RUN``)."""
@@ -415,8 +415,8 @@ def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
     labels = room_labels(rooms)
     grid = [RunSpec(r, s, n, run_dir(out, r, s, n, labels[r]), max_flight_time_s, cfg_path)
             for r in rooms for s in strategies for n in seeds]  # fmt: skip
-    interrupt = _Interrupt()
-    with _signals_to(interrupt):
+    interrupt = Interrupt()
+    with signals_to(interrupt):
         results = run_grid(grid, jobs, progress, interrupt)
     rows = [row for row, _ in results]
     _coverage_plots(out, labels, [(g, rep) for g, (_, rep) in zip(grid, results, strict=True)])
@@ -444,7 +444,7 @@ class GridInterrupted(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def _signals_to(handler: Callable[[int, object], None]) -> Iterator[None]:
+def signals_to(handler: Callable[[int, object], None]) -> Iterator[None]:
     """SIGINT and SIGTERM call ``handler`` while the grid runs (main thread only)."""
     old = {}
     try:

@@ -19,7 +19,7 @@ from typing import Any
 
 import yaml
 
-from monoexplore.bench.explore import RunSpec, _Interrupt, _signals_to, room_labels, run_grid
+from monoexplore.bench.explore import Interrupt, RunSpec, room_labels, run_grid, signals_to
 from monoexplore.config import to_mapping
 from monoexplore.drone.faults import FaultKind, FaultSpec
 from monoexplore.errors import ConfigError
@@ -128,8 +128,8 @@ def bench_faults(rooms: list[str], faults: list[str], seeds: list[int],
                 run = out / name / labels[r] / f"seed{n}"
                 grid.append((name, RunSpec(r, "dynamic", n, run, max_flight_time_s,
                                            str(cfg_file.resolve()))))
-    interrupt = _Interrupt()
-    with _signals_to(interrupt):
+    interrupt = Interrupt()
+    with signals_to(interrupt):
         results = run_grid([g for _, g in grid], jobs, progress, interrupt)
     rows = []
     for (name, spec), (row, report) in zip(grid, results, strict=True):

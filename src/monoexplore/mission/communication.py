@@ -557,6 +557,8 @@ class CommunicationNode:
                 self._fire(_E.NOTHING_TO_EXPLORE, now_ns)
         elif self._may_request(now_ns):
             self._awaiting = True
+            # thesis §5.3: before each planning step, SLAM height against the altimeter's
+            self.fusion.check_altitude(self.cfg.control.altitude)
             self._strategy(DroneState.DRONE_HOVERING, now_ns)  # ask for the next action
 
     def _poor_turn(self, now_ns: int) -> bool:

@@ -72,6 +72,11 @@ class MissionParams:
     # limits turned the chatter into a climb. 2.1 m: above the scale recovery's 2.0 m, below
     # every ceiling the generator draws (>= 2.4 m) less the hull.
     max_height_m: float = 2.1
+    # (ours, issue 11) the PID's climb derivative on the navdata's measured vertical speed,
+    # not the filter's: after a scale recovery on gen-3001 (training since 22 Dec) the
+    # filter's vz read -2.9 m/s while the drone climbed at +0.5 m/s, and the derivative
+    # commanded a full climb while hovering (the ceiling contacts of that grid)
+    vz_from_navdata: bool = True
     # (ours, issue 11) tasks fly at this height (None: wherever autoInit ended, 1.1-1.5 m);
     # raycast.clear_max_height_m (0.9 m) proves cells navigable for this height
     cruise_height_m: float | None = 1.1

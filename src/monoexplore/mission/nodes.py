@@ -15,6 +15,7 @@ simulation clock); the SLAM mapper is the one real thread (PTAM's), unless ``inl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
@@ -22,7 +23,8 @@ from collections import deque
 import numpy as np
 
 from monoexplore.bus import Bus, Latest, Liveness
-from monoexplore.control import PidController, Waypoint
+from monoexplore.control import AltitudeCheckConfig, PidController, Waypoint
+from monoexplore.control.altitude_check import altitude_check_step
 from monoexplore.control.pid import to_body
 from monoexplore.drone.faults import FaultyDrone
 from monoexplore.drone.interface import Drone
@@ -33,7 +35,7 @@ from monoexplore.explore.config import RayEnds
 from monoexplore.explore.decision import DecisionKind
 from monoexplore.explore.floor_view import FloorView, FloorViewConfig
 from monoexplore.fusion import SlamObservation, StateEstimator
-from monoexplore.fusion.types import FilterState, FusionEvent
+from monoexplore.fusion.types import FilterState, FusionEvent, S
 from monoexplore.geometry.camera import CameraModel
 from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix
 from monoexplore.messages import (
@@ -316,6 +318,12 @@ class FusionNode:
         event (``StateEstimator.relocate``)."""
         self._emit(self.est.relocate(x, y, self.bus.clock.now_ns(), why, yaw))
 
+    def check_altitude(self, cfg: AltitudeCheckConfig) -> None:
+        """The thesis's altitude check (§5.3): the SLAM height more than
+        ``cfg.max_difference_m`` from the altimeter's -> both recalibrated to the altimeter's
+        (event ``height_recalibrated``)."""
+        self._emit(altitude_check_step(self.est, self.bus.clock.now_ns(), cfg))
+
     def _on_map(self, cloud: PointCloud) -> None:
         self._raw = cloud
         self._publish_cloud()
@@ -364,9 +372,11 @@ class ControlNode:
     """The PID on the predicted state; hover when there is no target, or navdata is stale."""
 
     def __init__(self, bus: Bus, fusion: FusionNode, pid: PidController,
-                 min_range_m: float = 0.45, max_height_m: float | None = None) -> None:
+                 min_range_m: float = 0.45, max_height_m: float | None = None,
+                 vz_from_navdata: bool = False) -> None:
         self.bus, self.fusion, self.pid, self.min_range_m = bus, fusion, pid, min_range_m
         self.max_height_m = max_height_m  # (ours) never climb above this (altimeter height)
+        self.vz_from_navdata = vz_from_navdata  # (ours) the climb's D term on navdata vz
         self.live = Liveness(bus, ["/drone/navdata"])
         self.altimeter: Latest = bus.subscribe_latest("/drone/altimeter")
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
@@ -402,6 +412,20 @@ class ControlNode:
         for err, v in ((e_fwd, n.vx_mps), (e_left, n.vy_mps)):
             out.append(min(g.max_rp, max(-g.max_rp, g.kp_rp * err - g.kd_rp * v)))
         return out[0], out[1]
+
+    def _pid_state(self, now_ns: int) -> FilterState:
+        """The predicted state, with (``vz_from_navdata``) its vertical velocity replaced by
+        the navdata's measured one while that is finite: the filter's vz is a by-product of
+        SLAM and altimeter heights that may disagree (a map's scale off by a few per cent), and
+        it was measured at -2.9 m/s while the drone climbed at +0.5 m/s (gen-3001, after a
+        scale recovery): the PID's derivative then commanded a full climb while hovering."""
+        st = self.fusion.predicted(now_ns)
+        n = self.nav.msg
+        if not self.vz_from_navdata or n is None or not math.isfinite(n.vz_mps):
+            return st
+        x = np.array(st.x, dtype=float)
+        x[S.VZ] = n.vz_mps
+        return dataclasses.replace(st, x=x)
 
     def _too_low(self) -> bool:
         """The ultrasound (a sensor, not the estimate) says the hull is about to skim whatever
@@ -455,7 +479,7 @@ class ControlNode:
         elif self._raw is not None:
             cmd = self._raw
         else:
-            cmd = self.pid.update(self.fusion.predicted(now_ns), now_ns)
+            cmd = self.pid.update(self._pid_state(now_ns), now_ns)
             if self._climb is not None and self.pid.target is not None:
                 cmd = CmdVel(cmd.linear_x, cmd.linear_y, self._climb, cmd.angular_z)
             if self._hover_xy and self.pid.target is not None:

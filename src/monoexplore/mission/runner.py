@@ -82,7 +82,7 @@ class Mission:
         self.exploration = ExplorationNode(self.bus, self.planner, m.view_period_ms * _MS,
                                            config.blank_view)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
-                                   m.min_range_m, m.max_height_m)
+                                   m.min_range_m, m.max_height_m, m.vz_from_navdata)
         self.comm = CommunicationNode(self.bus, self.fusion, self.control, config, auto_start)
         self.targets: list[tuple[float, float]] = []
         self.slam_cams: list[tuple[int, np.ndarray, int]] = []
