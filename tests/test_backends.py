@@ -8,7 +8,7 @@ import pytest
 from monoexplore.backends import Backend, DroneCapabilities, DroneHandle, open_backend
 from monoexplore.backends.registry import parse_drone_spec
 from monoexplore.drone import Drone
-from monoexplore.errors import ConfigError
+from monoexplore.errors import ConfigError, MonoexploreError
 from monoexplore.messages import CmdVel, Navdata
 from monoexplore.mission.runner import Mission
 
@@ -36,6 +36,20 @@ def test_the_mission_receives_a_drone_that_cannot_reach_the_truth(sim) -> None:
             assert not hasattr(node, "truth") or node is None, node
     finally:
         mission.close()
+
+
+def test_the_fault_hooks_reach_no_truth_and_blow_on_the_simulated_hull(sim) -> None:
+    """Issue 14: fault injection gets the simulator's hooks beside the handle -- wind, a
+    render-worker kill, the workers' fates -- and nothing that reads the world."""
+    hooks = sim.fault_hooks
+    public = {n for n in dir(hooks) if not n.startswith("_")}
+    assert public == {"set_wind", "kill_render_worker", "worker_status"}
+    assert not hasattr(hooks, "__dict__") and not hasattr(hooks, "truth")
+    assert hooks.worker_status() == []  # this backend renders in-process
+    with pytest.raises(MonoexploreError, match="renders in-process"):
+        hooks.kill_render_worker()
+    with pytest.raises(MonoexploreError, match="finite"):
+        hooks.set_wind(float("nan"), 0.0)
 
 
 def test_the_handle_forwards_the_protocol_and_the_truth_sees_its_effect(sim) -> None:

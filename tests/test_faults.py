@@ -259,3 +259,72 @@ def test_the_report_names_the_faults_and_checks_them():
         RunReport(**base, faults=({"fault": "x", "at_s": 1.0},))
     with pytest.raises(ReportError, match=r"faults\[0\]\.strength"):
         RunReport(**base, faults=({**spec, "strength": float("nan")},))
+    # the workers' fates
+    ba = {"worker": "bundle_adjustment", "deaths": 1, "restarts": 1, "in_process": False}
+    cam = {"worker": "render", "deaths": 3, "restarts": 2, "camera_dead": True}
+    r = RunReport(**base, workers=(ba, cam))
+    assert RunReport.from_dict(r.to_dict()) == r and r.to_dict()["workers"] == [ba, cam]
+    assert RunReport(**base).to_dict()["workers"] is None
+    with pytest.raises(ReportError, match=r"workers\[0\]\.deaths"):
+        RunReport(**base, workers=({**ba, "deaths": -1},))
+    with pytest.raises(ReportError, match=r"workers\[1\]\.camera_dead"):
+        RunReport(**base, workers=(ba, {**cam, "camera_dead": "yes"}))
+    with pytest.raises(ReportError, match=r"workers\[0\]"):
+        RunReport(**base, workers=({"worker": "render"},))
+
+
+class _Windy(_Fake):
+    """A fake that can be blown on, recording every wind it was given."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.winds: list[tuple[float, float, float]] = []  # (flight s, ax, ay)
+
+    def set_wind(self, ax: float, ay: float) -> None:
+        self.winds.append((self.clock.now_ns() * 1e-9, ax, ay))
+
+
+def test_a_gust_blows_with_its_strength_only_while_active_and_reproducibly():
+    spec = FaultSpec(K.WIND_GUST, at_s=1.0, duration_s=0.5, strength=2.5)
+    runs = []
+    for _ in range(2):
+        d = FaultyDrone(_Windy(), (spec,), seed=4)
+        d.takeoff()
+        for _ in range(100):  # 2 s
+            d.spin(20 * MS)
+        runs.append(d._t.winds)
+    on, off = runs[0]
+    assert on[0] == pytest.approx(1.0, abs=0.021)  # from the spin at 1.0 s ...
+    assert math.hypot(on[1], on[2]) == pytest.approx(2.5)
+    assert off[0] == pytest.approx(1.5, abs=0.021) and off[1:] == (0.0, 0.0)  # ... to 1.5 s
+    assert len(runs[0]) == 2 and runs[0] == runs[1]  # set on change only; same seed, same
+
+
+def test_a_wind_fault_needs_a_drone_that_can_be_blown_on():
+    with pytest.raises(ConfigError, match="wind_drift acts on the vehicle"):
+        FaultyDrone(_Fake(), (FaultSpec(K.WIND_DRIFT, at_s=0.0, duration_s=9.0,
+                                        strength=0.5),), 0)
+
+
+def test_the_simulated_wind_pushes_the_hovering_hull_downwind():
+    """The simulator's dynamics: 2.5 m/s^2 along +y for 1.5 s moves a hovering drone by
+    decimetres along +y (its own hover brakes it through the optical flow afterwards); the
+    same flight without wind stays within centimetres."""
+    from monoexplore.sim.dynamics import DynamicsConfig, QuadrotorDynamics
+    from monoexplore.sim.flight_states import FlightEvent
+
+    def fly(wind: tuple[float, float]) -> tuple[float, float]:
+        dyn = QuadrotorDynamics(DynamicsConfig(disturbance_accel_mps2=0.0), None,
+                                (0.0, 0.0, 1.0), 0.0, 0)
+        dyn.request(FlightEvent.TAKEOFF)
+        dyn.flight_state, dyn.resting = FlightState.HOVERING, False
+        n = round(1.5 / dyn.config.physics_dt_s)
+        dyn.wind_accel = wind
+        for _ in range(n):
+            dyn.step(CmdVel(), 1.0, None)
+        return dyn.state.x, dyn.state.y
+
+    x0, y0 = fly((0.0, 0.0))
+    x1, y1 = fly((0.0, 2.5))
+    assert math.hypot(x0, y0) < 0.01
+    assert y1 > 0.2 and abs(x1) < 0.05

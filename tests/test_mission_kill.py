@@ -102,3 +102,29 @@ def test_sigterm_to_a_grid_lands_the_running_mission_and_keeps_the_summary(tmp_p
     for seed in (2, 3):
         assert rows[seed]["outcome"] == "failed" and "not run" in rows[seed]["error"]
     assert scan_recording(mcap).complete
+
+
+def test_killed_workers_are_restarted_and_the_report_says_so(tmp_path):
+    """Issue 14: the render worker and the bundle-adjustment worker SIGKILLed in flight (at
+    10 s and 12 s). Each is restarted (the camera drops the frames in flight; one
+    adjustment runs in-process), the mission flies on to its time limit without a contact,
+    and report.json's ``workers`` records one death and one restart of each."""
+    from monoexplore.drone.faults import FaultKind, FaultSpec
+
+    cfg = MissionConfig(faults=FaultConfig(inject=(
+        FaultSpec(FaultKind.KILL_RENDER_WORKER, 10.0, 0.1),
+        FaultSpec(FaultKind.KILL_BA_WORKER, 12.0, 0.1))))
+    report = explore("airlab", 1, Path(tmp_path), max_flight_time_s=30.0, progress=False,
+                     config=cfg)
+    assert report.outcome.value == "time_limit" and report.collisions == 0
+    workers = {w["worker"]: dict(w) for w in report.workers}
+    assert workers["render"] == {"worker": "render", "deaths": 1, "restarts": 1,
+                                 "camera_dead": False}
+    assert workers["bundle_adjustment"] == {"worker": "bundle_adjustment", "deaths": 1,
+                                            "restarts": 1, "in_process": False}
+    faults = [rm.msg.detail for rm in read_recording(Path(tmp_path) / "run.mcap", ["/events"])
+              if rm.msg.name == "fault"]
+    assert [(f["fault"], f["started"]) for f in faults] == [
+        ("kill_render_worker", True), ("kill_render_worker", False),
+        ("kill_ba_worker", True), ("kill_ba_worker", False)]
+    assert scan_recording(Path(tmp_path) / "run.mcap").complete

@@ -55,7 +55,8 @@ DESIGN_KEYS = (
 )  # fmt: skip
 # Ours (docs/evaluation.md): always written, optional when reading.
 OUR_KEYS = ("collision_events", "stop_reason", "unscaled_flight_s", "peak_rss_mb",
-            "flight_realtime_factor", "stage_cpu_ms_per_s", "faults", "ablation")
+            "flight_realtime_factor", "stage_cpu_ms_per_s", "faults", "workers",
+            "ablation")
 WALL_HIT = {"t_s": 12.5, "position": [1.25, -0.5, 1.0], "surface": {"kind": "wall", "edge": 3},
             "mission_state": "moving", "impact_speed_mps": 0.3, "crash": False}
 

@@ -196,6 +196,37 @@ def test_worker_process_gives_the_in_process_answer() -> None:
     assert worker(pb).nfev == local.nfev  # closed: falls back to in-process
 
 
+@pytest.mark.parametrize("max_restarts", [1, 0])
+def test_a_killed_worker_is_restarted_then_given_up(max_restarts: int) -> None:
+    """Issue 14: the worker killed mid-flight. The adjustment still gets its answer (in
+    process), the worker is started again within ``max_restarts``, and past them every
+    adjustment runs in-process; ``status()`` says which."""
+    import os
+    import signal
+
+    pb, _, _ = perturbed_problem(seed=9)
+    local = bundle_adjust(pb)
+    worker = ProcessBundleAdjuster(max_restarts=max_restarts)
+    try:
+        first = worker.pid
+        assert first is not None
+        os.kill(first, signal.SIGKILL)
+        assert np.allclose(worker(pb).points, local.points, atol=1e-9)
+        st = worker.status()
+        assert st["deaths"] == 1 and st["restarts"] == max_restarts
+        assert st["in_process"] is (max_restarts == 0)
+        if max_restarts:
+            assert worker.pid not in (None, first)
+            assert np.allclose(worker(pb).poses, local.poses, atol=1e-9)  # the new worker
+            os.kill(worker.pid, signal.SIGKILL)
+            worker(pb)
+            assert worker.status() == {"worker": "bundle_adjustment", "deaths": 2,
+                                       "restarts": 1, "in_process": True}
+        assert worker.pid is None
+    finally:
+        worker.close()
+
+
 # --- epipolar matching: the sparse candidate search equals the dense reference -----------------
 
 

@@ -89,13 +89,16 @@ class Backend:
     drone: DroneHandle
     truth: Any | None
     capabilities: DroneCapabilities
+    #: (issue 14) the simulator's fault hooks (``set_wind``, ``kill_render_worker``,
+    #: ``worker_status``) for fault injection only; None for hardware
+    fault_hooks: Any | None = None
 
     def close(self) -> None:
         self.drone.close()
 
 
 def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, Any]) -> Backend:
-    from monoexplore.sim.drone import SimConfig, make_sim_drone
+    from monoexplore.sim.drone import SimConfig, SimFaultHooks, make_sim_drone
 
     if host is not None:
         raise ConfigError(f"--drone sim takes no host (got 'sim:{host}')")
@@ -108,7 +111,7 @@ def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, A
         navdata_rate_hz=s.navdata_rate_hz, navdata_has_velocity=True,
         altimeter_rate_hz=s.altimeter_rate_hz, altimeter_max_range_m=s.altimeter_max_range_m,
         control_delay_s=0.0, simulated=True)
-    return Backend(DroneHandle(sim), sim.truth, caps)
+    return Backend(DroneHandle(sim), sim.truth, caps, SimFaultHooks(sim))
 
 
 Opener = Callable[[str | None, object, int, Mapping[str, Any]], Backend]

@@ -48,6 +48,11 @@ CATALOGUE: dict[str, tuple[FaultKind, float, float]] = {
     "altimeter_desk": (_K.ALTIMETER_OFFSET, 5.0, 0.75),
     "battery_sag": (_K.BATTERY_SAG, 60.0, 15.0),
     "command_loss_1s": (_K.COMMAND_LOSS, 1.0, 0.0),
+    # ~1 N on the 0.42 kg AR.Drone for 1.5 s; a steady 0.2 N draught for a minute
+    "wind_gust": (_K.WIND_GUST, 1.5, 2.5),
+    "wind_drift": (_K.WIND_DRIFT, 60.0, 0.5),
+    "kill_render_worker": (_K.KILL_RENDER_WORKER, 0.1, 0.0),
+    "kill_ba_worker": (_K.KILL_BA_WORKER, 0.1, 0.0),
 }
 
 ROW_KEYS = ("fault", "room", "seed", "outcome", "collisions", "min_clearance_m", "coverage",

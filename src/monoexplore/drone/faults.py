@@ -26,9 +26,17 @@ fault since the last call, for the drone node to publish as events.
 | altimeter_offset | surface height, m | range shorter by strength (a desk top) |
 | battery_sag | reported percentage | battery reads at most strength |
 | command_loss | -- | commands not delivered (the drone keeps the last one) |
+| wind_gust | force per unit mass, m/s^2 (N/kg) | the hull pushed sideways (seeded direction) |
+| wind_drift | force per unit mass, m/s^2 | the same, meant long and weak (a draught) |
+| kill_render_worker | -- | the simulator's render worker SIGKILLed at the start |
+| kill_ba_worker | -- | the SLAM's bundle-adjustment worker SIGKILLed at the start |
 
-Physical faults (a wind gust, a steady drift) and killed worker processes act on the
-simulator itself and are not here.
+The two wind kinds act on the vehicle itself: the wrapped drone must offer ``set_wind(ax,
+ay)`` (the simulator does; a real drone cannot be blown on demand, so they are refused
+there). The mission sees a wind only as a real drone's would: the navdata's velocities and
+the camera's motion. The kills end a worker process with SIGKILL (a crash, not a request):
+the render worker's frames stop until the simulator has started another (the camera drops
+them), the bundle adjuster falls back in-process until its worker is back.
 """
 
 from __future__ import annotations
@@ -69,6 +77,19 @@ class FaultKind(enum.Enum):
     ALTIMETER_OFFSET = "altimeter_offset"
     BATTERY_SAG = "battery_sag"
     COMMAND_LOSS = "command_loss"
+    WIND_GUST = "wind_gust"
+    WIND_DRIFT = "wind_drift"
+    KILL_RENDER_WORKER = "kill_render_worker"
+    KILL_BA_WORKER = "kill_ba_worker"
+
+
+#: kinds that act on the vehicle, not on its messages: the target drone must have
+#: ``set_wind(ax, ay)`` (the simulator's)
+PHYSICAL = frozenset({FaultKind.WIND_GUST, FaultKind.WIND_DRIFT})
+#: kinds that kill a worker process at their start: the render worker is the simulated
+#: drone's (``kill_render_worker()``); the bundle-adjustment worker is the mission's own, and
+#: the mission kills it on the fault's start event (``Mission``), not this wrapper
+KILLS = frozenset({FaultKind.KILL_RENDER_WORKER, FaultKind.KILL_BA_WORKER})
 
 
 _K = FaultKind
@@ -78,6 +99,7 @@ _STRENGTH: dict[FaultKind, tuple[float, float]] = {
     _K.LIGHTING_RAMP: (0.0, 10.0), _K.MOTION_BLUR: (1.0, 101.0), _K.GARBAGE_FRAME: (0.0, 2.0),
     _K.NAVDATA_NAN: (0.0, 1.0), _K.NAVDATA_SPIKE: (0.0, 20.0), _K.ALTIMETER_SPIKE: (0.0, 6.0),
     _K.ALTIMETER_OFFSET: (0.0, 6.0), _K.BATTERY_SAG: (0.0, 100.0),
+    _K.WIND_GUST: (0.0, 10.0), _K.WIND_DRIFT: (0.0, 10.0),
 }
 
 
@@ -122,8 +144,12 @@ class FaultTransition:
 class FaultyDrone:
     """A ``Drone`` that injects ``faults`` into ``target``'s messages and commands."""
 
-    def __init__(self, target: Drone, faults: tuple[FaultSpec, ...], seed: int = 0) -> None:
+    def __init__(self, target: Drone, faults: tuple[FaultSpec, ...], seed: int = 0,
+                 hooks: object | None = None) -> None:
+        """``hooks``: what acts on the vehicle itself (``set_wind``, ``kill_render_worker``:
+        the simulator's ``SimFaultHooks``); default: ``target``, if it has them."""
         self._t = target
+        self._hooks = target if hooks is None else hooks
         self.faults = tuple(faults)
         self._rng = random.Random(seed)
         self._np_rng = np.random.default_rng(seed)
@@ -136,6 +162,19 @@ class FaultyDrone:
         self._last_release = 0
         self._transitions: list[FaultTransition] = []
         self.dropped_commands = 0
+        winds = [f for f in self.faults if f.kind in PHYSICAL]
+        if winds and not callable(getattr(self._hooks, "set_wind", None)):
+            raise ConfigError(f"faults.{winds[0].kind.value} acts on the vehicle: it needs the "
+                              "simulator (this drone has no set_wind)")
+        if any(f.kind is _K.KILL_RENDER_WORKER for f in self.faults) and not callable(
+                getattr(self._hooks, "kill_render_worker", None)):
+            raise ConfigError("faults.kill_render_worker needs the simulator's render worker "
+                              "(this drone has no kill_render_worker)")
+        # a direction per wind fault, drawn once (seeded): map frame, radians
+        wind_rng = random.Random(seed + 7919)
+        self._wind_dir = {i: wind_rng.uniform(-math.pi, math.pi)
+                          for i, f in enumerate(self.faults) if f.kind in PHYSICAL}
+        self._wind = (0.0, 0.0)
 
     # --- the Drone protocol -------------------------------------------------------------------
     @property
@@ -164,6 +203,7 @@ class FaultyDrone:
         self._t.send(cmd)
 
     def spin(self, duration_ns: int) -> list[SensorMessage]:
+        self._blow(self._t.clock.now_ns())
         out: list[SensorMessage] = []
         for m in self._t.spin(duration_ns):
             m2 = self._apply(m)
@@ -179,6 +219,22 @@ class FaultyDrone:
             close()
 
     # --- faults -------------------------------------------------------------------------------
+    def _blow(self, now_ns: int) -> None:
+        """Set the vehicle's wind for the next spin: the sum of the active wind faults."""
+        if not self._wind_dir:
+            return
+        t = self._flight_s(now_ns)
+        ax = ay = 0.0
+        if t is not None:
+            for i, a in self._wind_dir.items():
+                f = self.faults[i]
+                if f.active(t):
+                    ax += f.strength * math.cos(a)
+                    ay += f.strength * math.sin(a)
+        if (ax, ay) != self._wind:
+            self._wind = (ax, ay)
+            self._hooks.set_wind(ax, ay)  # type: ignore[attr-defined]
+
     def transitions(self) -> list[FaultTransition]:
         """Starts and ends since the last call (in time order)."""
         out, self._transitions = self._transitions, []
@@ -209,6 +265,8 @@ class FaultyDrone:
                 self._started.add(i)
                 self._active.add(i)
                 self._transitions.append(FaultTransition(now_ns, f, True))
+                if f.kind is _K.KILL_RENDER_WORKER:
+                    self._hooks.kill_render_worker()  # type: ignore[attr-defined]
             if i in self._active and t >= f.at_s + f.duration_s:
                 self._active.discard(i)
                 self._transitions.append(FaultTransition(now_ns, f, False))

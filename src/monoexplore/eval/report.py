@@ -196,6 +196,11 @@ class RunReport:
     #: (issue 14) the faults injected into the run (``faults.inject``): each {fault, at_s,
     #: duration_s, strength}; [] for a run without, None in reports written before the key
     faults: tuple[Mapping[str, Any], ...] | None = None
+    #: (issue 14) the worker processes of the run (bundle adjustment, rendering): each
+    #: {worker, deaths, restarts, ...} with what became of a dead one (``in_process``: the
+    #: adjustment went on in the mission's process; ``camera_dead``: no render worker left);
+    #: [] when the run had none, None in reports written before the key
+    workers: tuple[Mapping[str, Any], ...] | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
@@ -218,6 +223,7 @@ class RunReport:
         st = self.stage_cpu_ms_per_s
         d["stage_cpu_ms_per_s"] = None if st is None else dict(st)
         d["faults"] = None if self.faults is None else [dict(f) for f in self.faults]
+        d["workers"] = None if self.workers is None else [dict(w) for w in self.workers]
         return d
 
     @classmethod
@@ -256,6 +262,9 @@ def _check_field(name: str, value: Any) -> Any:
     if name == "faults":
         return None if value is None else tuple(
             _as_fault(f"{name}[{i}]", f) for i, f in enumerate(_as_list(name, value)))
+    if name == "workers":
+        return None if value is None else tuple(
+            _as_worker(f"{name}[{i}]", w) for i, w in enumerate(_as_list(name, value)))
     if name == "collision_events":
         return None if value is None else tuple(
             Collision.parse(f"{name}[{i}]", e) for i, e in enumerate(_as_list(name, value)))
@@ -289,6 +298,25 @@ def _as_fault(name: str, value: Any) -> types.MappingProxyType:
     out = {"fault": _check_text(f"{name}.fault", value["fault"])}
     for k in ("at_s", "duration_s", "strength"):
         out[k] = _check_number(f"{name}.{k}", value[k], unit=False)
+    return types.MappingProxyType(out)
+
+
+def _as_worker(name: str, value: Any) -> types.MappingProxyType:
+    """One worker process: {worker: name, deaths: int >= 0, restarts: int >= 0, and any
+    booleans saying what became of it}."""
+    if not isinstance(value, Mapping) or not {"worker", "deaths", "restarts"} <= set(value):
+        raise ReportError(name, f"expected an object with worker, deaths, restarts, got "
+                                f"{value!r}")
+    out: dict[str, Any] = {"worker": _check_text(f"{name}.worker", value["worker"])}
+    for k, v in value.items():
+        if k == "worker":
+            continue
+        if k in ("deaths", "restarts"):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ReportError(f"{name}.{k}", f"expected an integer >= 0, got {v!r}")
+        elif not isinstance(v, bool):
+            raise ReportError(f"{name}.{k}", f"expected true or false, got {v!r}")
+        out[_check_text(f"{name}.{k}", k)] = v
     return types.MappingProxyType(out)
 
 

@@ -136,6 +136,7 @@ class RunRecord:
     peak_rss_mb: float | None = None
     stage_cpu_ms_per_s: dict[str, float] | None = None
     faults: tuple[dict[str, object], ...] = ()  # the injected faults (faults.inject)
+    workers: tuple[dict[str, object], ...] = ()  # worker processes: deaths, restarts
 
 
 def _curve(ev: GridEvaluator, rec: RunRecord) -> list[tuple[float, float]]:
@@ -173,7 +174,7 @@ def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> 
         keyframes=rec.keyframes, map_points=rec.map_points, ablation=rec.ablation,
         stop_reason=rec.stop_reason or outcome.value, unscaled_flight_s=rec.unscaled_flight_s,
         peak_rss_mb=rec.peak_rss_mb, stage_cpu_ms_per_s=rec.stage_cpu_ms_per_s,
-        faults=rec.faults)
+        faults=rec.faults, workers=rec.workers)
     title = f"{rec.room_name} · {rec.strategy} · seed {rec.seed} · {outcome.value}"
     save_map_figure(room, rec.final_grid, truth.true_xy_map(), truth.takeoff_xy,
                     truth.takeoff_yaw, out_dir / "map.png", title,

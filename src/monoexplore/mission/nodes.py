@@ -74,12 +74,14 @@ def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -
 class DroneNode:
     """The drone (simulator or hardware) on the bus, with optional fault injection."""
 
-    def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None) -> None:
+    def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None,
+                 fault_hooks: object | None = None) -> None:
         self.faults = faults or FaultConfig()
         # (issue 14) scheduled faults on the messages and commands (the camera blackout
-        # among them): the nodes see a bad day
+        # among them): the nodes see a bad day; ``fault_hooks`` (the simulator's) let a
+        # fault act on the vehicle itself (wind, a killed render worker)
         scheduled = self.faults.scheduled()
-        self.injector = (FaultyDrone(drone, scheduled, self.faults.seed)
+        self.injector = (FaultyDrone(drone, scheduled, self.faults.seed, fault_hooks)
                          if scheduled else None)
         self.bus, self.drone = bus, (self.injector or drone)
         self.takeoff_ns: int | None = None

@@ -21,6 +21,7 @@ import yaml
 from monoexplore.bus import Bus, McapRecorder
 from monoexplore.bus.profile import CpuProfile, activate
 from monoexplore.control import PidController
+from monoexplore.drone.faults import FaultKind
 from monoexplore.drone.interface import Drone
 from monoexplore.errors import ConfigError
 from monoexplore.eval import Outcome, RunReport, write_report
@@ -44,6 +45,7 @@ from monoexplore.mission.communication import CommunicationNode
 from monoexplore.mission.config import MissionConfig, mission_config_yaml
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
 from monoexplore.mission.nodes import (
+    FAULT,
     BlankViewNode,
     ControlNode,
     DroneNode,
@@ -62,7 +64,8 @@ _MS = 1_000_000
 class Mission:
     """The nodes on one bus around one drone; ``tick()`` advances one control period."""
 
-    def __init__(self, drone: Drone, config: MissionConfig, auto_start: bool = True) -> None:
+    def __init__(self, drone: Drone, config: MissionConfig, auto_start: bool = True,
+                 fault_hooks: object | None = None) -> None:
         m = config.mission
         self.config, self.drone = config, drone
         self.bus = Bus(drone.clock, mission_registry())
@@ -70,7 +73,7 @@ class Mission:
         self.bus.use_profile(self.profile)
         self._profiling = False
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
-        self.drone_node = DroneNode(self.bus, drone, config.faults)
+        self.drone_node = DroneNode(self.bus, drone, config.faults, fault_hooks)
         self.blank_view = BlankViewNode(self.bus, config.blank_view)
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
                                   m.max_mapping_lag_ms * _MS, m.view_period_ms * _MS)
@@ -88,12 +91,20 @@ class Mission:
         self.slam_cams: list[tuple[int, np.ndarray, int]] = []
         self.grids: list[tuple[float, OccupancyGrid]] = []
         self.bus.subscribe("/planner/strategy", self._on_strategy)
+        self.bus.subscribe("/events", self._on_fault)
         self.bus.subscribe("/slam/status", self._on_status)
         self._pose = self.bus.subscribe_latest("/slam/pose")
 
     def _on_strategy(self, s: Strategy) -> None:
         if s.drone_state is DroneState.SENDING_ACTION:
             self.targets.append((s.x, s.y))
+
+    def _on_fault(self, e: Event) -> None:
+        """(issue 14) the kill_ba_worker fault: its start kills the SLAM's own worker (the
+        drone wrapper cannot reach it); the SLAM goes on as it would after a crash."""
+        if (e.name == FAULT and e.detail.get("started")
+                and e.detail.get("fault") == FaultKind.KILL_BA_WORKER.value):
+            self.slam.kill_ba_worker()
 
     def _on_status(self, s: Event) -> None:  # for the scale evaluation: GOOD SLAM poses
         p: PoseStamped | None = self._pose.msg
@@ -255,7 +266,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
         backend.close()
         raise ConfigError(f"--drone {drone}: explore scores a run against the simulator's "
                           "ground truth; fly hardware from the station")
-    mission = Mission(backend.drone, cfg)
+    mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks)
     truth = TruthLog(backend.truth)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None
@@ -295,7 +306,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                     failure = _emergency_landing(mission)
         record = _record(mission, room_obj.name, seed, strategy, wall)
         record = dataclasses.replace(record, stage_cpu_ms_per_s=stage_cpu, faults=tuple(
-            f.describe() for f in cfg.faults.scheduled()))
+            f.describe() for f in cfg.faults.scheduled()), workers=_workers(mission, backend))
     except BaseException as exc:
         error = exc
         if failure is not None:  # still leave a report (outcome aborted) behind
@@ -314,6 +325,13 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     if stop.requested:
         raise KeyboardInterrupt
     return report
+
+
+def _workers(mission: Mission, backend: object) -> tuple[dict[str, object], ...]:
+    """The worker processes' fates for the report: the SLAM's and the drone's (if any)."""
+    drone_status = getattr(getattr(backend, "fault_hooks", None), "worker_status", None)
+    return tuple(mission.slam.worker_status()
+                 + (drone_status() if callable(drone_status) else []))
 
 
 def _emergency_landing(mission: Mission, timeout_s: float = 20.0) -> str:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import os
+import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -148,6 +150,29 @@ class SimDrone:
         self._clock.set_ns(target)
         return self._sensors.deliver(target)
 
+    # --- physical faults (issue 14; not part of the Drone protocol) ------------------------
+
+    def set_wind(self, ax_mps2: float, ay_mps2: float) -> None:
+        """A horizontal force per unit mass on the hull, map frame (m/s^2 = N/kg), until the
+        next call: a gust or a steady drift. The AR.Drone's own hover counters it only
+        through its optical flow, as a real one does."""
+        if not (math.isfinite(ax_mps2) and math.isfinite(ay_mps2)):
+            raise MonoexploreError(f"set_wind needs finite values, got ({ax_mps2}, {ay_mps2})")
+        self._dyn.wind_accel = (float(ax_mps2), float(ay_mps2))
+
+    def kill_render_worker(self) -> None:
+        """SIGKILL the render worker process (issue 14 fault injection); the renderer
+        starts another on its next frame. A clear error if rendering is in-process."""
+        pid = getattr(self._renderer, "pid", None)
+        if pid is None:
+            raise MonoexploreError("no render worker to kill: this simulator renders in-process")
+        os.kill(pid, signal.SIGKILL)
+
+    def worker_status(self) -> list[dict[str, object]]:
+        """The render worker's deaths and restarts (empty: rendering in-process)."""
+        status = getattr(self._renderer, "status", None)
+        return [status()] if callable(status) else []
+
     # --- evaluation only -------------------------------------------------------------------
 
     @property
@@ -183,6 +208,26 @@ class SimDrone:
         self._sensors.flow.step(v_fwd, v_left, self._sensors.floor_plain)
         self._sensors.capture(self._tick_ns, s, dyn.flight_state, dyn.battery.pct)
         self._recorder.update(self._tick_ns, s, previous, dyn.flight_state, events)
+
+
+class SimFaultHooks:
+    """(issue 14) What fault injection may do to the simulator, and nothing else: blow on
+    the hull, kill the render worker, read the workers' fates. Handed to the fault injector
+    beside the mission's ``DroneHandle`` -- never the simulator itself (its truth)."""
+
+    __slots__ = ("__sim",)
+
+    def __init__(self, sim: SimDrone) -> None:
+        self.__sim = sim
+
+    def set_wind(self, ax_mps2: float, ay_mps2: float) -> None:
+        self.__sim.set_wind(ax_mps2, ay_mps2)
+
+    def kill_render_worker(self) -> None:
+        self.__sim.kill_render_worker()
+
+    def worker_status(self) -> list[dict[str, object]]:
+        return self.__sim.worker_status()
 
 
 def make_sim_drone(

@@ -182,6 +182,9 @@ class QuadrotorDynamics:
         self._ou_decay = math.exp(-dt / c.disturbance_tau_s)
         self._ou_kick = c.disturbance_accel_mps2 * math.sqrt(1.0 - self._ou_decay**2)
         self._tracker = ContactTracker(c.contact_release_s)
+        # (issue 14) a horizontal force per unit mass on the hull (map frame, m/s^2): wind,
+        # set by fault injection (``SimDrone.set_wind``); acts while the motors are on
+        self.wind_accel = (0.0, 0.0)
 
     # --- flight-state machine --------------------------------------------------------------
 
@@ -279,8 +282,9 @@ class QuadrotorDynamics:
         s.dist_x = ou_step(s.dist_x, self._ou_decay, self._ou_kick, gauss(0.0, 1.0))
         s.dist_y = ou_step(s.dist_y, self._ou_decay, self._ou_kick, gauss(0.0, 1.0))
         tx, ty = tilt_acceleration(s.roll, s.pitch, s.yaw, c.gravity_mps2)
-        s.ax = tx - c.drag_per_s * s.vx + s.dist_x
-        s.ay = ty - c.drag_per_s * s.vy + s.dist_y
+        wx, wy = self.wind_accel
+        s.ax = tx - c.drag_per_s * s.vx + s.dist_x + wx
+        s.ay = ty - c.drag_per_s * s.vy + s.dist_y + wy
         s.vz += self._k_climb * (climb_sp - s.vz)
         s.az = (s.vz - vz0) / dt
         self._integrate(dt)

@@ -25,6 +25,11 @@ class Contact:
     surface: str
 
 
+class FrameLost(Exception):
+    """A pipelined renderer could not deliver a frame it had accepted (its worker died,
+    issue 14): the camera dropped that frame."""
+
+
 class Renderer(Protocol):
     def render(self, T_world_cam: np.ndarray) -> np.ndarray:
         """RGB uint8 image (h, w, 3) seen by a camera at pose ``T_world_cam`` (4x4, optical

@@ -17,6 +17,7 @@ to in-process rendering with the same seed (tested). Also usable synchronously (
 from __future__ import annotations
 
 import contextlib
+import logging
 import pickle
 import select
 import subprocess
@@ -29,8 +30,11 @@ import numpy as np
 from monoexplore.bus.profile import stage as profile_stage
 from monoexplore.errors import MonoexploreError
 from monoexplore.geometry.camera import CameraModel
+from monoexplore.sim.interfaces import FrameLost as InterfaceFrameLost
 from monoexplore.worker_process import stop_worker
 from monoexplore.world.room import Room
+
+log = logging.getLogger("monoexplore.sim")
 
 
 @dataclass(frozen=True)
@@ -49,10 +53,19 @@ class RenderWorkerError(MonoexploreError):
     """The render worker could not start, failed on a frame, or died."""
 
 
+class _WorkerGone(RenderWorkerError):
+    """The worker process is not there any more (its pipes broke)."""
+
+
+class FrameLost(RenderWorkerError, InterfaceFrameLost):
+    """A frame the worker died before delivering (issue 14): the camera dropped it."""
+
+
 class ProcessRenderer:
     """A ``Renderer`` whose frames are made in a worker process, ``slots`` frames in flight."""
 
-    def __init__(self, spec: RenderSpec, slots: int = 8, start_timeout_s: float = 120.0) -> None:
+    def __init__(self, spec: RenderSpec, slots: int = 8, start_timeout_s: float = 120.0,
+                 max_restarts: int = 2) -> None:
         if slots < 2:
             raise MonoexploreError(f"ProcessRenderer needs >= 2 slots, got {slots}")
         self.camera = spec.camera
@@ -64,18 +77,68 @@ class ProcessRenderer:
         self._ring = np.ndarray((slots, *shape), np.uint8, buffer=self._shm.buf)
         self._next, self._acked = 0, 0  # next ticket to hand out; tickets rendered so far
         self._done: dict[int, np.ndarray] = {}
+        self._spec, self._start_timeout_s = spec, start_timeout_s
+        # (issue 14) a worker that dies is started again, at most max_restarts times; the
+        # frames it had not delivered are lost (FrameLost); past that the camera is dead:
+        # every later frame is lost too
+        self.max_restarts, self.restarts, self.deaths = max_restarts, 0, 0
+        self.camera_dead = False
+        self._lost: set[int] = set()
+        self._proc: subprocess.Popen | None = None
         try:
-            self._proc: subprocess.Popen | None = subprocess.Popen(
+            self._start()
+        except RenderWorkerError:
+            self.close()
+            raise
+
+    def _start(self) -> None:
+        try:
+            self._proc = subprocess.Popen(
                 [sys.executable, "-m", "monoexplore.sim.render_server"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE)
         except OSError as exc:
-            self._release_shm()
             raise RenderWorkerError(f"render worker did not start: {exc}") from exc
-        self._send((spec, self._shm.name, slots))
-        if not select.select([self._proc.stdout], [], [], start_timeout_s)[0]:
-            self.close()
-            raise RenderWorkerError(f"render worker not ready after {start_timeout_s:g} s")
+        assert self._shm is not None
+        self._send((self._spec, self._shm.name, self._slots))
+        if not select.select([self._proc.stdout], [], [], self._start_timeout_s)[0]:
+            raise RenderWorkerError(
+                f"render worker not ready after {self._start_timeout_s:g} s")
         self._expect("ready")
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    def status(self) -> dict[str, object]:
+        return {"worker": "render", "deaths": self.deaths, "restarts": self.restarts,
+                "camera_dead": self.camera_dead}
+
+    def _lost_worker(self, why: object) -> None:
+        """The worker died: its undelivered frames are lost; start another one (within
+        ``max_restarts``) or declare the camera dead."""
+        self.deaths += 1
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            stop_worker(proc, 1.0)
+        self._lost.update(range(self._acked, self._next))
+        self._acked = self._next
+        if self.restarts >= self.max_restarts:
+            self.camera_dead = True
+            log.warning("render worker died (%s): no restarts left, the camera is dead", why)
+            return
+        try:
+            self._start()
+        except RenderWorkerError as exc:
+            self.camera_dead = True
+            proc, self._proc = self._proc, None
+            if proc is not None:
+                stop_worker(proc, 1.0)
+            log.warning("render worker died (%s) and did not restart (%s): the camera is dead",
+                        why, exc)
+            return
+        self.restarts += 1
+        log.warning("render worker died (%s): restarted (%d of %d)", why, self.restarts,
+                    self.max_restarts)
 
     # --- the protocol --------------------------------------------------------------------
 
@@ -85,14 +148,14 @@ class ProcessRenderer:
             pickle.dump(obj, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)  # type: ignore[arg-type]
             proc.stdin.flush()  # type: ignore[union-attr]
         except (OSError, ValueError) as exc:
-            raise RenderWorkerError(f"render worker is gone: {exc}") from exc
+            raise _WorkerGone(f"render worker is gone: {exc}") from exc
 
     def _receive(self) -> tuple:
         proc = self._alive()
         try:
             return pickle.load(proc.stdout)  # type: ignore[arg-type]
         except (EOFError, OSError, pickle.UnpicklingError) as exc:
-            raise RenderWorkerError(f"render worker died (exit code {proc.poll()})") from exc
+            raise _WorkerGone(f"render worker died (exit code {proc.poll()})") from exc
 
     def _expect(self, what: str) -> tuple:
         msg = self._receive()
@@ -124,11 +187,30 @@ class ProcessRenderer:
         T = np.asarray(T_world_cam, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise MonoexploreError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
-        while self._next - self._acked >= self._slots - 1:  # ring full: free the oldest slot
-            self._collect_one()
+        if self._shm is None:
+            raise RenderWorkerError("renderer is closed")
+        try:
+            while self._next - self._acked >= self._slots - 1:  # ring full: free the oldest
+                self._collect_one()
+        except _WorkerGone as exc:
+            self._lost_worker(exc)
         ticket = self._next
-        self._send(("render", ticket, T))
         self._next += 1
+        if self.camera_dead:
+            self._lost.add(ticket)
+            self._acked = self._next
+            return ticket
+        try:
+            self._send(("render", ticket, T))
+        except _WorkerGone as exc:
+            self._lost_worker(exc)  # the frames before this one are lost ...
+            if not self.camera_dead:  # ... this one goes to the new worker
+                self._lost.discard(ticket)
+                self._acked = ticket
+                try:
+                    self._send(("render", ticket, T))
+                except _WorkerGone as exc2:
+                    self._lost_worker(exc2)
         return ticket
 
     def result(self, ticket: int) -> np.ndarray:
@@ -136,9 +218,15 @@ class ProcessRenderer:
         if not 0 <= ticket < self._next:
             raise MonoexploreError(f"unknown render ticket {ticket}")
         while ticket not in self._done:
+            if ticket in self._lost:
+                self._lost.discard(ticket)
+                raise FrameLost(f"frame {ticket} lost with the render worker")
             if ticket < self._acked:
                 raise MonoexploreError(f"render ticket {ticket} was already read")
-            self._collect_one()
+            try:
+                self._collect_one()
+            except _WorkerGone as exc:
+                self._lost_worker(exc)
         return self._done.pop(ticket)
 
     def render(self, T_world_cam: np.ndarray) -> np.ndarray:

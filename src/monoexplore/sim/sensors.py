@@ -27,7 +27,7 @@ from monoexplore.errors import ConfigError, SensorError
 from monoexplore.geometry.camera import CameraModel
 from monoexplore.geometry.transforms import camera_pose_world
 from monoexplore.messages import Altimeter, FlightState, Header, Image, Navdata
-from monoexplore.sim.interfaces import Renderer, SceneQueries
+from monoexplore.sim.interfaces import FrameLost, Renderer, SceneQueries
 from monoexplore.sim.vehicle import VehicleState
 from monoexplore.world.room import Texture
 
@@ -234,7 +234,12 @@ class SensorSuite:
         q = self._queue
         while q and q[0][0] <= now_ns:
             msg = heapq.heappop(q)[2]
-            out.append(self._collect(msg) if isinstance(msg, _PendingImage) else msg)
+            if isinstance(msg, _PendingImage):
+                img = self._collect(msg)
+                if img is not None:
+                    out.append(img)
+            else:
+                out.append(msg)
         return out
 
     def _push(self, name: str, msg: SensorMessage) -> None:
@@ -312,8 +317,14 @@ class SensorSuite:
             return _PendingImage(header, submit(self.camera_pose(s)))  # type: ignore[return-value]
         return self._checked(Image(header, self._renderer.render(self.camera_pose(s))))
 
-    def _collect(self, p: _PendingImage) -> Image:
-        return self._checked(Image(p.header, self._renderer.result(p.ticket)))  # type: ignore[union-attr]
+    def _collect(self, p: _PendingImage) -> Image | None:
+        """The frame of ``p``; None if the renderer lost it (its worker died: a dropped
+        frame, as a real camera's, leaving a seq gap)."""
+        try:
+            data = self._renderer.result(p.ticket)  # type: ignore[union-attr]
+        except FrameLost:
+            return None
+        return self._checked(Image(p.header, data))
 
     def _checked(self, img: Image) -> Image:
         data, cam = img.data, self._camera

@@ -5,8 +5,12 @@ thread would take the interpreter lock from the tracker for hundreds of millisec
 :class:`ProcessBundleAdjuster` is a drop-in for :func:`bundle_adjust` that pickles the problem
 to a fresh interpreter (``python -m monoexplore.slam.ba_server``, so nothing of the caller's
 ``__main__`` is re-imported) and waits without holding the lock. An abort request (a new
-keyframe) reaches the worker as SIGUSR1, checked at every solver iteration. If the worker
-cannot be started or dies, the adjustment runs in-process instead.
+keyframe) reaches the worker as SIGUSR1, checked at every solver iteration.
+
+A worker that dies (issue 14: killed mid-flight) is restarted, at most ``max_restarts`` times;
+the adjustment it was doing runs in-process meanwhile. Past that, or if no worker can be
+started, every adjustment runs in-process (slower: the tracker then shares the interpreter
+lock with the solver). ``status()`` says which happened, for the run report.
 """
 
 from __future__ import annotations
@@ -28,27 +32,62 @@ log = logging.getLogger("monoexplore.slam")
 class ProcessBundleAdjuster:
     """Callable like :func:`bundle_adjust`; the work happens in a worker process."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_restarts: int = 3) -> None:
+        self.max_restarts = max_restarts
+        self.restarts = 0  # workers started again after one died
+        self.deaths = 0  # workers found dead
+        self.in_process = False  # True once every adjustment runs here (no worker left)
+        self._proc: subprocess.Popen | None = None
+        self._start()
+
+    def _start(self) -> bool:
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                "MKL_NUM_THREADS": "1"}  # small matrices: one BLAS thread, no contention
         try:
-            self._proc: subprocess.Popen | None = subprocess.Popen(
+            self._proc = subprocess.Popen(
                 [sys.executable, "-m", "monoexplore.slam.ba_server"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+            return True
         except OSError as exc:
             log.warning("bundle-adjustment worker did not start (%s); adjusting in-process", exc)
-            self._proc = None
+            self._proc, self.in_process = None, True
+            return False
+
+    @property
+    def pid(self) -> int | None:
+        """The worker's process id (None: adjusting in-process)."""
+        return None if self._proc is None else self._proc.pid
+
+    def status(self) -> dict[str, object]:
+        return {"worker": "bundle_adjustment", "deaths": self.deaths, "restarts": self.restarts,
+                "in_process": self.in_process}
+
+    def _lost_worker(self, why: object) -> None:
+        """The worker is gone: restart it (within ``max_restarts``) or adjust in-process."""
+        self.deaths += 1
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            stop_worker(proc, 1.0)
+        if self.restarts < self.max_restarts and self._start():
+            self.restarts += 1
+            log.warning("bundle-adjustment worker died (%s): restarted (%d of %d)", why,
+                        self.restarts, self.max_restarts)
+        else:
+            self._proc, self.in_process = None, True
+            log.warning("bundle-adjustment worker died (%s): adjusting in-process from now on",
+                        why)
 
     def __call__(self, pb: BAProblem, robust_c: float = 4.685, max_nfev: int = 30,
                  should_abort: Callable[[], bool] | None = None,
                  pause: Callable[[], None] | None = None) -> BAResult:
-        if self._proc is None or self._proc.poll() is not None:
+        if self._proc is not None and self._proc.poll() is not None:
+            self._lost_worker(f"exit code {self._proc.poll()}")
+        if self._proc is None:
             return bundle_adjust(pb, robust_c, max_nfev, should_abort, pause=pause)
         try:
             return self._remote(pb, robust_c, max_nfev, should_abort)
         except (OSError, EOFError, pickle.UnpicklingError) as exc:
-            log.warning("bundle-adjustment worker failed (%s); adjusting in-process", exc)
-            self.close()
+            self._lost_worker(exc)
             return bundle_adjust(pb, robust_c, max_nfev, should_abort, pause=pause)
 
     def _remote(self, pb: BAProblem, robust_c: float, max_nfev: int,

@@ -13,6 +13,9 @@ to succeed wins (a new map has a new ``map_id``: its own frame and scale).
 
 from __future__ import annotations
 
+import os
+import signal
+
 import numpy as np
 
 from monoexplore.errors import SensorError
@@ -73,6 +76,19 @@ class Slam:
         self._mapper: MappingThread | None = None
         self._last_stamp: int | None = None
         self.reset()
+
+    def kill_ba_worker(self) -> bool:
+        """SIGKILL the bundle-adjustment worker (issue 14 fault injection); False if there is
+        none (adjusting in-process). The adjuster restarts it on its next problem."""
+        pid = None if self._ba is None else self._ba.pid
+        if pid is None:
+            return False
+        os.kill(pid, signal.SIGKILL)
+        return True
+
+    def worker_status(self) -> list[dict[str, object]]:
+        """The bundle-adjustment worker's deaths and restarts (empty: no worker)."""
+        return [] if self._ba is None else [self._ba.status()]
 
     # --- lifecycle ---
     def reset(self) -> None:
