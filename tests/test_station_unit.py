@@ -483,3 +483,70 @@ def test_station_refuses_a_bad_config_before_serving(tmp_path, capsys):
     assert main(["station", "--config", str(bad), "--out", str(tmp_path / "run")]) == 2
     assert "unknown config key(s): station" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def _churning_viewers(port: int, n: int, stop: threading.Event, tries: list[str]) -> None:
+    """``n`` viewers in a loop: connect (no token, or a wrong one), read the hello and a few
+    payloads, try to command, drop the connection; again until ``stop``."""
+    from websockets.sync.client import connect
+
+    def viewer(k: int) -> None:
+        j = 0
+        while not stop.is_set():
+            j += 1
+            q = "" if (k + j) % 2 else "?token=wrong-token"
+            try:
+                with connect(f"ws://127.0.0.1:{port}/ws{q}", open_timeout=5,
+                             close_timeout=1) as ws:
+                    hello = json.loads(ws.recv(timeout=5))
+                    tries.append(hello["role"])
+                    for _ in range(3):
+                        ws.recv(timeout=5)
+                    ws.send(json.dumps({"type": "command", "command": "takeoff",
+                                        "token": "wrong-token"}))
+            except Exception as exc:  # a refused or timed-out connection counts as such
+                tries.append(f"error: {type(exc).__name__}")
+
+    threads = [threading.Thread(target=viewer, args=(k,), daemon=True) for k in range(n)]
+    for t in threads:
+        t.start()
+    stop.wait()
+    for t in threads:
+        t.join(10)
+
+
+def test_twenty_churning_viewers_and_a_stalled_one_never_slow_the_loop_or_command():
+    """Issue 14 item 5 (the synthetic 50 Hz loop): 20 viewers connecting, reading, trying to
+    command with a wrong or no token and dropping, in a loop, plus one client that never
+    reads. The loop's median tick stays within the bound of docs/station.md (2 ms of the run
+    without them, no tick over a period at the 99th percentile), the server's connections
+    come back to the stalled one, and no viewer's command ever reached the drone."""
+    import resource
+
+    session = SynthSession()
+    commands: list[object] = []
+    session.submit = commands.append  # the requests the server hands to the mission
+    app = StationApp(session, session.cfg).start()
+    try:
+        base = session.run(3.0)
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        stalled = _stalled_client(app.port)
+        stop, tries = threading.Event(), []
+        churn = threading.Thread(target=_churning_viewers, args=(app.port, 20, stop, tries))
+        churn.start()
+        loaded = session.run(12.0)
+        stop.set()
+        churn.join(30)
+        time.sleep(1.0)
+        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        roles = [t for t in tries if not t.startswith("error")]
+        assert len(roles) >= 40 and set(roles) == {"viewer"}, tries[:10]  # they came and went
+        # every viewer's command reached the mission refused (logged there), none authorised
+        assert commands and all(c.authorised is False for c in commands)
+        assert np.median(loaded) < np.median(base) + 2.0, (np.median(base), np.median(loaded))
+        assert np.percentile(loaded, 99) < 20.0
+        assert len(app.server.clients) == 1  # only the stalled client is left
+        assert (rss1 - rss0) / 1024 < 100  # MB: no per-connection leak
+        stalled.close()
+    finally:
+        app.stop(land=False)

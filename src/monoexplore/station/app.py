@@ -80,13 +80,24 @@ class StationApp:
         self.producer.stop()
         self.session.close()
         if self._thread is not None and self._thread.is_alive():
-            fut = asyncio.run_coroutine_threadsafe(self.server.stop(), self.loop)
+            fut = asyncio.run_coroutine_threadsafe(self._shutdown(), self.loop)
             try:
                 with contextlib.suppress(TimeoutError, concurrent.futures.TimeoutError):
-                    fut.result(5.0)
+                    fut.result(6.0)
             finally:
                 self.loop.call_soon_threadsafe(self.loop.stop)
                 self._thread.join(5.0)
+
+    async def _shutdown(self) -> None:
+        """Close the server (a client that never reads cannot finish its closing handshake:
+        at most 3 s for it), then cancel and collect every task still on the loop, so that
+        none is destroyed pending when the loop stops."""
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self.server.stop(), 3.0)
+        rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for t in rest:
+            t.cancel()
+        await asyncio.gather(*rest, return_exceptions=True)
 
 
 def run_station(room: str = "airlab", seed: int = 1, host: str = "127.0.0.1", port: int = 8765,
