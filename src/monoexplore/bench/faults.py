@@ -48,9 +48,10 @@ CATALOGUE: dict[str, tuple[FaultKind, float, float]] = {
     "altimeter_desk": (_K.ALTIMETER_OFFSET, 5.0, 0.75),
     "battery_sag": (_K.BATTERY_SAG, 60.0, 15.0),
     "command_loss_1s": (_K.COMMAND_LOSS, 1.0, 0.0),
-    # ~1 N on the 0.42 kg AR.Drone for 1.5 s; a steady 0.2 N draught for a minute
-    "wind_gust": (_K.WIND_GUST, 1.5, 2.5),
-    "wind_drift": (_K.WIND_DRIFT, 60.0, 0.5),
+    # 0.5 N on the 0.42 kg AR.Drone for 1.5 s (1.2 m/s^2: 58 % of what its 12 deg tilt can
+    # answer, 2.1 m/s^2 -- a stronger gust pushes any such drone); a 0.13 N draught
+    "wind_gust": (_K.WIND_GUST, 1.5, 1.2),
+    "wind_drift": (_K.WIND_DRIFT, 60.0, 0.3),
     "kill_render_worker": (_K.KILL_RENDER_WORKER, 0.1, 0.0),
     "kill_ba_worker": (_K.KILL_BA_WORKER, 0.1, 0.0),
 }
