@@ -235,7 +235,10 @@ def test_simdrone_satisfies_the_drone_protocol_and_hides_ground_truth():
     protocol = {n for n in dir(Drone) if not n.startswith("_")}
     assert protocol == {"clock", "camera", "takeoff", "land", "emergency", "send", "spin"}
     extra = {n for n in dir(d) if not n.startswith("_")} - protocol
-    assert extra == {"truth", "config", "close"}  # truth: the separate evaluation interface
+    # truth: the separate evaluation interface; the fault hooks reach the injector only
+    # through SimFaultHooks (tests/test_backends.py), never the mission
+    assert extra == {"truth", "config", "close", "set_wind", "kill_render_worker",
+                     "worker_status"}
     assert not hasattr(Drone, "truth")
     assert "truth" not in inspect.getsource(Drone).replace("ground truth", "")
     for name in ("position", "T_world_cam", "velocity"):

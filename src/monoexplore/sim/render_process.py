@@ -189,6 +189,8 @@ class ProcessRenderer:
             raise MonoexploreError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
         if self._shm is None:
             raise RenderWorkerError("renderer is closed")
+        if self._proc is not None and self._proc.poll() is not None:  # died since last frame
+            self._lost_worker(f"exit code {self._proc.returncode}")
         try:
             while self._next - self._acked >= self._slots - 1:  # ring full: free the oldest
                 self._collect_one()
