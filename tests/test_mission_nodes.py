@@ -451,3 +451,33 @@ def test_the_climb_derivative_uses_the_measured_vertical_speed():
                      FlightState.FLYING)
     bus.publish("/drone/navdata", nan_vz)  # no measured vz: the filter's, as before
     assert on_navdata.tick(1).linear_z == pytest.approx(0.75)
+
+
+def test_faster_than_the_brake_speed_the_firmware_hover_brakes_until_released():
+    """Issue 14: a gust pushed airlab to 0.92 m/s (normal flights stay under 0.55 m/s). Above
+    brake_speed_mps the control node sends the AR.Drone's hover (its firmware brakes on the
+    optical flow), one event per brake, until the speed is under brake_release_mps; then the
+    PID's command again. Not on the ground, not without the setting."""
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    events: list[Event] = []
+    bus.subscribe("/events", events.append)
+    ctl = ControlNode(bus, FakeFusion(), PidController(), brake_speed_mps=0.7,
+                      brake_release_mps=0.25)
+    off = ControlNode(bus, FakeFusion(), PidController())
+    for c in (ctl, off):
+        c.hold(Waypoint(2.0, 0.0, 1.0, 0.0), 0)  # 2 m ahead: the PID pitches forward
+
+    def at(k: int, vx: float, state=FlightState.FLYING) -> CmdVel:
+        bus.publish("/drone/navdata", Navdata(Header(0, k, "base_link"), 0, 0, 0, vx, 0.0, 0.0,
+                                              1.0, 90.0, state))
+        return ctl.tick(k)
+
+    assert at(1, 0.5).linear_x > 0.0 and not ctl.braking  # normal speed: the PID flies
+    assert at(2, 0.9) == CmdVel() and ctl.brakes == 1  # pushed: hover
+    assert at(3, 0.4) == CmdVel()  # still braking above the release speed
+    assert at(4, 0.2).linear_x > 0.0 and not ctl.braking  # released: the task again
+    assert [e.detail for e in events if e.name == "speed_brake"] == [{"speed_mps": 0.9}]
+    assert off.tick(5).linear_x > 0.0  # no brake configured: as before
+    at(6, 0.9, FlightState.LANDING)  # not while landing (the firmware lands on its own)
+    assert not ctl.braking and ctl.brakes == 1

@@ -165,7 +165,7 @@ TOPICS: tuple[TopicSpec, ...] = (
               publisher="communication", subscribers=("station",),
               description="the current target pose (map frame)"),
     TopicSpec("/events", Event, None, True, None,
-              publisher="drone, slam, fusion, explore, communication",
+              publisher="drone, slam, fusion, control, explore, communication",
               subscribers=("drone", "slam", "explore", "communication", "station"),
               description="named events: tracking lost, rescale, target reached, collision"),
 )

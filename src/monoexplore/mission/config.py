@@ -77,6 +77,12 @@ class MissionParams:
     # filter's vz read -2.9 m/s while the drone climbed at +0.5 m/s, and the derivative
     # commanded a full climb while hovering (the ceiling contacts of that grid)
     vz_from_navdata: bool = True
+    # (ours, issue 14) over the ground faster than this (navdata) the drone hovers -- the
+    # firmware's hover brakes on its optical flow with the whole tilt -- until below the
+    # release speed. Normal flights stay under 0.55 m/s (17 training recordings, 22 Dec); a
+    # 1.2 m/s^2 gust pushed airlab to 0.92 m/s and 1.1 m off its path. None: off
+    brake_speed_mps: float | None = 0.7
+    brake_release_mps: float = 0.25
     # (ours, issue 11) tasks fly at this height (None: wherever autoInit ended, 1.1-1.5 m);
     # raycast.clear_max_height_m (0.9 m) proves cells navigable for this height
     cruise_height_m: float | None = 1.1
@@ -147,6 +153,11 @@ class MissionParams:
                      "land_surface_m", "land_floor_max_m", "land_move_timeout_s",
                      "untrusted_limit_s"):
             _check_positive(name, getattr(self, name))
+        _check_positive("brake_release_mps", self.brake_release_mps)
+        if self.brake_speed_mps is not None:
+            _check_positive("brake_speed_mps", self.brake_speed_mps)
+            if self.brake_release_mps >= self.brake_speed_mps:
+                raise ConfigError("mission.brake_release_mps must be below brake_speed_mps")
         if not 0.0 <= self.battery_reserve_pct < 100.0:
             raise ConfigError("mission.battery_reserve_pct must be in [0, 100)")
         if self.max_flight_time_s is not None:

@@ -64,6 +64,7 @@ BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking
 BLIND_TURN_END = "blind_turn_end"  # ... and ended: tracking regained, or the recovery starts
 LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look there again
 FAULT = "fault"  # (issue 14) an injected fault started or ended (faults.inject)
+SPEED_BRAKE = "speed_brake"  # (issue 14) faster than brake_speed_mps: the firmware hover brakes
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
 
@@ -375,10 +376,15 @@ class ControlNode:
 
     def __init__(self, bus: Bus, fusion: FusionNode, pid: PidController,
                  min_range_m: float = 0.45, max_height_m: float | None = None,
-                 vz_from_navdata: bool = False) -> None:
+                 vz_from_navdata: bool = False, brake_speed_mps: float | None = None,
+                 brake_release_mps: float = 0.25) -> None:
         self.bus, self.fusion, self.pid, self.min_range_m = bus, fusion, pid, min_range_m
         self.max_height_m = max_height_m  # (ours) never climb above this (altimeter height)
         self.vz_from_navdata = vz_from_navdata  # (ours) the climb's D term on navdata vz
+        # (ours, issue 14) faster than this over the ground (navdata): the firmware's own
+        # hover brakes until below brake_release_mps, whatever the task wanted
+        self.brake_speed_mps, self.brake_release_mps = brake_speed_mps, brake_release_mps
+        self.braking, self.brakes = False, 0
         self.live = Liveness(bus, ["/drone/navdata"])
         self.altimeter: Latest = bus.subscribe_latest("/drone/altimeter")
         self.nav: Latest = bus.subscribe_latest("/drone/navdata")
@@ -428,6 +434,26 @@ class ControlNode:
         x = np.array(st.x, dtype=float)
         x[S.VZ] = n.vz_mps
         return dataclasses.replace(st, x=x)
+
+    def _brake(self, now_ns: int) -> bool:
+        """(ours, issue 14) The drone moves over the ground faster than the mission ever flies
+        it (navdata, a sensor: a gust, a pose jump the PID chases): hover -- the firmware's
+        hover brakes with its whole tilt, the PID's damping with a quarter of it -- until
+        the speed is below ``brake_release_mps``; then the PID takes the task on again.
+        Normal flights on 22 Dec training recordings stayed under 0.55 m/s (17 runs)."""
+        n = self.nav.msg
+        if (self.brake_speed_mps is None or n is None or not self._flying()
+                or not math.isfinite(n.vx_mps + n.vy_mps)):
+            self.braking = False
+            return False
+        speed = math.hypot(n.vx_mps, n.vy_mps)
+        if not self.braking and speed > self.brake_speed_mps:
+            self.braking, self.brakes = True, self.brakes + 1
+            self.bus.publish("/events", event(self.bus, SPEED_BRAKE, {
+                "speed_mps": round(speed, 3)}))
+        elif self.braking and speed < self.brake_release_mps:
+            self.braking = False
+        return self.braking
 
     def _too_low(self) -> bool:
         """The ultrasound (a sensor, not the estimate) says the hull is about to skim whatever
@@ -487,6 +513,8 @@ class ControlNode:
             if self._hover_xy and self.pid.target is not None:
                 fwd, left = self._odometry_hold()
                 cmd = CmdVel(fwd, left, cmd.linear_z, cmd.angular_z)
+        if self._brake(now_ns):
+            cmd = CmdVel()  # AR.Drone hover: the firmware brakes on its optical flow
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
             cmd = CmdVel(cmd.linear_x, cmd.linear_y, 0.3, cmd.angular_z)
