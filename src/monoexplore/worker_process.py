@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+from dataclasses import dataclass
 
 
 def stop_worker(proc: subprocess.Popen, timeout_s: float) -> None:
@@ -15,3 +16,22 @@ def stop_worker(proc: subprocess.Popen, timeout_s: float) -> None:
     except (OSError, subprocess.TimeoutExpired):
         proc.kill()
         proc.wait()
+
+
+@dataclass
+class RestartBudget:
+    """(issue 14) Deaths and restarts of one kind of worker, at most ``max_restarts``."""
+
+    max_restarts: int
+    deaths: int = 0
+    restarts: int = 0
+
+    def died(self, proc: subprocess.Popen | None) -> bool:
+        """Count a death and reap ``proc``; True if another worker may be started."""
+        self.deaths += 1
+        if proc is not None:
+            stop_worker(proc, 1.0)
+        return self.restarts < self.max_restarts
+
+    def status(self, worker: str, **fate: bool) -> dict[str, object]:
+        return {"worker": worker, "deaths": self.deaths, "restarts": self.restarts, **fate}

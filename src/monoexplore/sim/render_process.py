@@ -31,7 +31,7 @@ from monoexplore.bus.profile import stage as profile_stage
 from monoexplore.errors import MonoexploreError
 from monoexplore.geometry.camera import CameraModel
 from monoexplore.sim.interfaces import FrameLost as InterfaceFrameLost
-from monoexplore.worker_process import stop_worker
+from monoexplore.worker_process import RestartBudget, stop_worker
 from monoexplore.world.room import Room
 
 log = logging.getLogger("monoexplore.sim")
@@ -81,7 +81,7 @@ class ProcessRenderer:
         # (issue 14) a worker that dies is started again, at most max_restarts times; the
         # frames it had not delivered are lost (FrameLost); past that the camera is dead:
         # every later frame is lost too
-        self.max_restarts, self.restarts, self.deaths = max_restarts, 0, 0
+        self.budget = RestartBudget(max_restarts)
         self.camera_dead = False
         self._lost: set[int] = set()
         self._proc: subprocess.Popen | None = None
@@ -110,19 +110,16 @@ class ProcessRenderer:
         return None if self._proc is None else self._proc.pid
 
     def status(self) -> dict[str, object]:
-        return {"worker": "render", "deaths": self.deaths, "restarts": self.restarts,
-                "camera_dead": self.camera_dead}
+        return self.budget.status("render", camera_dead=self.camera_dead)
 
     def _lost_worker(self, why: object) -> None:
         """The worker died: its undelivered frames are lost; start another one (within
         ``max_restarts``) or declare the camera dead."""
-        self.deaths += 1
         proc, self._proc = self._proc, None
-        if proc is not None:
-            stop_worker(proc, 1.0)
+        may_restart = self.budget.died(proc)
         self._lost.update(range(self._acked, self._next))
         self._acked = self._next
-        if self.restarts >= self.max_restarts:
+        if not may_restart:
             self.camera_dead = True
             log.warning("render worker died (%s): no restarts left, the camera is dead", why)
             return
@@ -136,9 +133,9 @@ class ProcessRenderer:
             log.warning("render worker died (%s) and did not restart (%s): the camera is dead",
                         why, exc)
             return
-        self.restarts += 1
-        log.warning("render worker died (%s): restarted (%d of %d)", why, self.restarts,
-                    self.max_restarts)
+        self.budget.restarts += 1
+        log.warning("render worker died (%s): restarted (%d of %d)", why,
+                    self.budget.restarts, self.budget.max_restarts)
 
     # --- the protocol --------------------------------------------------------------------
 

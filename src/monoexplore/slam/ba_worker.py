@@ -25,7 +25,7 @@ import sys
 from collections.abc import Callable
 
 from monoexplore.slam.bundle_adjust import BAProblem, BAResult, bundle_adjust
-from monoexplore.worker_process import stop_worker
+from monoexplore.worker_process import RestartBudget, stop_worker
 
 log = logging.getLogger("monoexplore.slam")
 
@@ -33,9 +33,7 @@ class ProcessBundleAdjuster:
     """Callable like :func:`bundle_adjust`; the work happens in a worker process."""
 
     def __init__(self, max_restarts: int = 3) -> None:
-        self.max_restarts = max_restarts
-        self.restarts = 0  # workers started again after one died
-        self.deaths = 0  # workers found dead
+        self.budget = RestartBudget(max_restarts)
         self.in_process = False  # True once every adjustment runs here (no worker left)
         self._proc: subprocess.Popen | None = None
         self._start()
@@ -59,19 +57,16 @@ class ProcessBundleAdjuster:
         return None if self._proc is None else self._proc.pid
 
     def status(self) -> dict[str, object]:
-        return {"worker": "bundle_adjustment", "deaths": self.deaths, "restarts": self.restarts,
-                "in_process": self.in_process}
+        return self.budget.status("bundle_adjustment", in_process=self.in_process)
 
     def _lost_worker(self, why: object) -> None:
         """The worker is gone: restart it (within ``max_restarts``) or adjust in-process."""
-        self.deaths += 1
         proc, self._proc = self._proc, None
-        if proc is not None:
-            stop_worker(proc, 1.0)
-        if self.restarts < self.max_restarts and self._start():
-            self.restarts += 1
+        b = self.budget
+        if b.died(proc) and self._start():
+            b.restarts += 1
             log.warning("bundle-adjustment worker died (%s): restarted (%d of %d)", why,
-                        self.restarts, self.max_restarts)
+                        b.restarts, b.max_restarts)
         else:
             self._proc, self.in_process = None, True
             log.warning("bundle-adjustment worker died (%s): adjusting in-process from now on",
