@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 from dataclasses import dataclass
 
@@ -16,6 +18,15 @@ def stop_worker(proc: subprocess.Popen, timeout_s: float) -> None:
     except (OSError, subprocess.TimeoutExpired):
         proc.kill()
         proc.wait()
+
+
+def kill_now(pid: int | None) -> bool:
+    """SIGKILL the worker ``pid`` (issue 14 fault injection: a crash, not a request); False
+    if there is none."""
+    if pid is None:
+        return False
+    os.kill(pid, signal.SIGKILL)
+    return True
 
 
 @dataclass

@@ -31,12 +31,15 @@ fault since the last call, for the drone node to publish as events.
 | kill_render_worker | -- | the simulator's render worker SIGKILLed at the start |
 | kill_ba_worker | -- | the SLAM's bundle-adjustment worker SIGKILLed at the start |
 
-The two wind kinds act on the vehicle itself: the wrapped drone must offer ``set_wind(ax,
-ay)`` (the simulator does; a real drone cannot be blown on demand, so they are refused
-there). The mission sees a wind only as a real drone's would: the navdata's velocities and
-the camera's motion. The kills end a worker process with SIGKILL (a crash, not a request):
-the render worker's frames stop until the simulator has started another (the camera drops
-them), the bundle adjuster falls back in-process until its worker is back.
+The two wind kinds and the render-worker kill act on the vehicle itself, through the
+``hooks`` given beside the drone (the simulator's ``SimFaultHooks``: ``set_wind(ax, ay)``,
+``kill_render_worker()``); a real drone has none, so they are refused there. The mission
+sees a wind only as a real drone's would: the navdata's velocities and the camera's motion.
+The kills end a worker process with SIGKILL (a crash, not a request): the render worker's
+frames stop until the simulator has started another (the camera drops them), the bundle
+adjuster falls back in-process until its worker is back. The bundle-adjustment worker is
+the mission's own: this wrapper only announces that fault, and ``Mission`` kills the worker
+on its start event.
 """
 
 from __future__ import annotations
@@ -83,13 +86,9 @@ class FaultKind(enum.Enum):
     KILL_BA_WORKER = "kill_ba_worker"
 
 
-#: kinds that act on the vehicle, not on its messages: the target drone must have
-#: ``set_wind(ax, ay)`` (the simulator's)
+#: kinds that act on the vehicle, not on its messages: the hooks must have
+#: ``set_wind(ax, ay)`` (the simulator's ``SimFaultHooks``)
 PHYSICAL = frozenset({FaultKind.WIND_GUST, FaultKind.WIND_DRIFT})
-#: kinds that kill a worker process at their start: the render worker is the simulated
-#: drone's (``kill_render_worker()``); the bundle-adjustment worker is the mission's own, and
-#: the mission kills it on the fault's start event (``Mission``), not this wrapper
-KILLS = frozenset({FaultKind.KILL_RENDER_WORKER, FaultKind.KILL_BA_WORKER})
 
 
 _K = FaultKind

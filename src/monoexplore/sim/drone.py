@@ -13,8 +13,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import os
-import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,6 +31,7 @@ from monoexplore.sim.flight_states import FlightEvent
 from monoexplore.sim.interfaces import Renderer, SceneQueries
 from monoexplore.sim.sensors import SensorConfig, SensorSuite
 from monoexplore.sim.truth import TruthProbe, TruthRecorder
+from monoexplore.worker_process import kill_now
 
 if TYPE_CHECKING:
     from monoexplore.world.room import Room
@@ -163,10 +162,8 @@ class SimDrone:
     def kill_render_worker(self) -> None:
         """SIGKILL the render worker process (issue 14 fault injection); the renderer
         starts another on its next frame. A clear error if rendering is in-process."""
-        pid = getattr(self._renderer, "pid", None)
-        if pid is None:
+        if not kill_now(getattr(self._renderer, "pid", None)):
             raise MonoexploreError("no render worker to kill: this simulator renders in-process")
-        os.kill(pid, signal.SIGKILL)
 
     def worker_status(self) -> list[dict[str, object]]:
         """The render worker's deaths and restarts (empty: rendering in-process)."""

@@ -68,7 +68,7 @@ class ProcessBundleAdjuster:
             log.warning("bundle-adjustment worker died (%s): restarted (%d of %d)", why,
                         b.restarts, b.max_restarts)
         else:
-            self._proc, self.in_process = None, True
+            self.in_process = True
             log.warning("bundle-adjustment worker died (%s): adjusting in-process from now on",
                         why)
 

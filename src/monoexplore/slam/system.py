@@ -13,9 +13,6 @@ to succeed wins (a new map has a new ``map_id``: its own frame and scale).
 
 from __future__ import annotations
 
-import os
-import signal
-
 import numpy as np
 
 from monoexplore.errors import SensorError
@@ -43,6 +40,7 @@ from monoexplore.slam.se3 import invert, rotation_angle
 from monoexplore.slam.state import Outcome, classify_quality, transition
 from monoexplore.slam.tracker import Tracker, TrackOutcome
 from monoexplore.slam.types import MapSnapshot, SlamEvent, SlamState, TrackingQuality, TrackResult
+from monoexplore.worker_process import kill_now
 
 _LOST = TrackingQuality.LOST
 
@@ -80,11 +78,7 @@ class Slam:
     def kill_ba_worker(self) -> bool:
         """SIGKILL the bundle-adjustment worker (issue 14 fault injection); False if there is
         none (adjusting in-process). The adjuster restarts it on its next problem."""
-        pid = None if self._ba is None else self._ba.pid
-        if pid is None:
-            return False
-        os.kill(pid, signal.SIGKILL)
-        return True
+        return kill_now(None if self._ba is None else self._ba.pid)
 
     def worker_status(self) -> list[dict[str, object]]:
         """The bundle-adjustment worker's deaths and restarts (empty: no worker)."""
