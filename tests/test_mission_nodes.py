@@ -481,3 +481,31 @@ def test_faster_than_the_brake_speed_the_firmware_hover_brakes_until_released():
     assert off.tick(5).linear_x > 0.0  # no brake configured: as before
     at(6, 0.9, FlightState.LANDING)  # not while landing (the firmware lands on its own)
     assert not ctl.braking and ctl.brakes == 1
+
+
+def test_while_braking_the_pid_integral_holds():
+    """Review (issue 14): while the firmware brakes the PID's error toward the target grows
+    for a second or two; winding its integral up then would push the drone harder once the
+    brake releases. The integral (the height's: ki_rp is 0 by the thesis's gains) holds
+    through the brake and integrates again after it."""
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    ctl = ControlNode(bus, FakeFusion(), PidController(), brake_speed_mps=0.7,
+                      brake_release_mps=0.25)
+    ctl.hold(Waypoint(2.0, 0.0, 2.0, 0.0), 0)  # 1 m above
+
+    def at(s: float, vx: float) -> None:
+        clock.set_ns(int(s * 1e9))
+        bus.publish("/drone/navdata", Navdata(Header(0, int(s * 1e9), "base_link"), 0, 0, 0, vx,
+                                              0.0, 0.0, 1.0, 90.0, FlightState.FLYING))
+        ctl.tick(int(s * 1e9))
+
+    at(0.0, 0.3)
+    at(0.05, 0.3)  # flying: the height integral grows
+    before = ctl.pid._i[2]
+    assert before > 0.0
+    for s in (0.1, 0.15, 0.2):  # pushed to 0.9 m/s: braking
+        at(s, 0.9)
+    assert ctl.braking and ctl.pid._i[2] == before
+    at(0.25, 0.1)  # released
+    assert not ctl.braking and ctl.pid._i[2] > before

@@ -113,7 +113,10 @@ class PidController:
         p = state.position
         return np.array([t.x - p[0], t.y - p[1], t.z - p[2], wrap(t.yaw - state.yaw)])
 
-    def update(self, state: FilterState, now_ns: int) -> CmdVel:
+    def update(self, state: FilterState, now_ns: int, integrate: bool = True) -> CmdVel:
+        """The command toward the target from ``state``; ``integrate=False`` holds the
+        integral (the command is overridden this tick -- a brake -- so the error it sees is
+        not the PID's to wind up)."""
         dt = 0.0 if self._last_ns is None else max(0.0, (now_ns - self._last_ns) * 1e-9)
         self._last_ns = int(now_ns)
         if self.target is None:
@@ -122,7 +125,8 @@ class PidController:
             log.warning("hovering: the state is %s", "stale" if state.stale else "not finite")
             return CmdVel()
         g, e = self.gains, self.error(state)
-        self._integrate(e, dt, now_ns)
+        if integrate:
+            self._integrate(e, dt, now_ns)
         yaw = state.yaw
         p_fwd, p_left = to_body(e[:2], yaw)
         d_fwd, d_left = to_body(-state.velocity[:2], yaw)

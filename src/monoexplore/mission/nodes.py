@@ -501,19 +501,22 @@ class ControlNode:
         self._raw, self._climb, self._hover_xy = cmd, None, False
 
     def tick(self, now_ns: int) -> CmdVel:
+        braking = self._brake(now_ns)
         if not self.live.check(now_ns).ok:
             self.stale_hovers += 1
             cmd = CmdVel()  # stale input: AR.Drone hover
         elif self._raw is not None:
             cmd = self._raw
         else:
-            cmd = self.pid.update(self._pid_state(now_ns), now_ns)
+            # braking: the integral holds (the PID's error while the firmware brakes is not
+            # the PID's to wind up)
+            cmd = self.pid.update(self._pid_state(now_ns), now_ns, integrate=not braking)
             if self._climb is not None and self.pid.target is not None:
                 cmd = CmdVel(cmd.linear_x, cmd.linear_y, self._climb, cmd.angular_z)
             if self._hover_xy and self.pid.target is not None:
                 fwd, left = self._odometry_hold()
                 cmd = CmdVel(fwd, left, cmd.linear_z, cmd.angular_z)
-        if self._brake(now_ns):
+        if braking:
             cmd = CmdVel()  # AR.Drone hover: the firmware brakes on its optical flow
         if self._too_low() and cmd.linear_z < 0.3:
             self.low_climbs += 1
