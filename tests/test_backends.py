@@ -75,7 +75,7 @@ def test_capabilities_are_declared_from_the_simulated_sensors(sim) -> None:
 
 
 @pytest.mark.parametrize(("spec", "why"), [
-    ("tello", "unknown backend 'tello'"), ("", "needs a backend name"),
+    ("bebop", "unknown backend 'bebop'"), ("", "needs a backend name"),
     ("sim:192.168.1.1", "takes no host")])
 def test_a_bad_backend_name_is_one_clear_error(spec: str, why: str) -> None:
     with pytest.raises(ConfigError, match=why):
@@ -90,7 +90,7 @@ def test_explore_refuses_an_unknown_backend_before_take_off(tmp_path, capsys) ->
     from monoexplore.cli import main
 
     out = tmp_path / "run"
-    assert main(["explore", "--drone", "tello", "--out", str(out)]) == 2
+    assert main(["explore", "--drone", "bebop", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "unknown backend 'tello'" in err and "Traceback" not in err
+    assert "unknown backend 'bebop'" in err and "Traceback" not in err
     assert not out.exists()

@@ -127,8 +127,8 @@ CASES = [
     Bad("port out of range", lambda _d: ["station", "--port", "70000"], "station.port"),
     Bad("port in use", lambda d: ["station", "--port", (d / "port").read_text(), "--out",
         str(d / "o")], "address already in use", _port_in_use, "o"),
-    Bad("unknown drone backend", lambda d: ["explore", "--drone", "tello", "--out",
-        str(d / "o")], "unknown backend 'tello'", None, "o"),
+    Bad("unknown drone backend", lambda d: ["explore", "--drone", "bebop", "--out",
+        str(d / "o")], "unknown backend 'bebop'", None, "o"),
     # --- output folders ---
     Bad("--out is a file", lambda d: ["explore", "--out", str(d / "f")], "is a file",
         _file("f", "x")),

@@ -429,6 +429,37 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
     s.set_defaults(func=cmd_station)
 
+    s = sub.add_parser("emulate", help="a drone's own protocol in front of the simulator, on "
+                       "the wall clock (to test a hardware backend without the drone)")
+    esub = s.add_subparsers(dest="emulated", required=True, metavar="DRONE")
+    e = esub.add_parser("tello", help="the Tello SDK 2.0 (UDP commands, state, H.264 video)")
+    e.add_argument("--room", default="airlab", help=room_help)
+    e.add_argument("--seed", type=_nonnegative_int, default=1)
+    e.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    e.add_argument("--ports", default="8889,8890,11111", metavar="CMD,STATE,VIDEO",
+                   help="command port (here), state and video ports (the client's)")
+    e.add_argument("--fps", type=_positive_float, default=30.0)
+    e.add_argument("--loss", type=float, default=0.0, help="datagram loss probability")
+    e.add_argument("--delay-ms", type=float, default=0.0)
+    e.add_argument("--jitter-ms", type=float, default=0.0)
+    e.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
+    e.add_argument("--truth", default=None, metavar="FILE",
+                   help="write the emulated drone's true trajectory (TUM) and FILE.json")
+    e.add_argument("--seconds", type=_positive_float, default=None,
+                   help="stop after S seconds (default: until Ctrl-C)")
+    e.set_defaults(func=cmd_emulate_tello)
+
+    s = sub.add_parser("drone", help="a drone backend on the ground: connect and measure")
+    dsub = s.add_subparsers(dest="drone_cmd", required=True, metavar="ACTION")
+    d = dsub.add_parser("check", help="connect, stream a few seconds without taking off, "
+                        "print battery, video fps, decode time, navdata rate, link latency")
+    d.add_argument("--drone", required=True, metavar="NAME[:HOST]", help=DRONE_HELP)
+    d.add_argument("--ports", default=None, metavar="CMD,STATE,VIDEO",
+                   help="tello: the drone's command port and this side's state and video ports")
+    d.add_argument("--seconds", type=_positive_float, default=5.0)
+    d.add_argument("--json", default=None)
+    d.set_defaults(func=cmd_drone_check)
+
     s = sub.add_parser("identify", help="fit the EKF motion model to a recorded flight")
     s.add_argument("--dataset", required=True, help="a folder written by `monoexplore record`")
     s.add_argument("--json", default=None)
@@ -537,6 +568,58 @@ def cmd_bench_faults(args: argparse.Namespace) -> int:
     for r in bad:
         print(f"not clean: {r}", file=sys.stderr)
     return 0 if not bad else 1
+
+
+def _tello_ports(text: str):
+    from monoexplore.backends.tello.protocol import TelloPorts
+    from monoexplore.errors import ConfigError
+
+    try:
+        cmd, state, video = (int(p) for p in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--ports {text!r}: need three port numbers CMD,STATE,VIDEO") from None
+    return TelloPorts(cmd, state, video)
+
+
+def cmd_emulate_tello(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from monoexplore.emulate.tello import LinkFaults, TelloEmulator
+
+    faults = LinkFaults(args.loss, args.delay_ms, args.jitter_ms, args.reorder, args.seed)
+    emu = TelloEmulator(args.room, args.seed, args.host, _tello_ports(args.ports), faults,
+                        fps=args.fps, truth_log=Path(args.truth) if args.truth else None)
+    host, port = emu.address
+    print(f"tello emulator on {host}:{port} (room {args.room}, seed {args.seed}); "
+          f"state -> :{emu.ports.state}, video -> :{emu.ports.video}; Ctrl-C stops",
+          flush=True)
+    try:
+        emu.run(args.seconds)
+    finally:
+        summary = emu.summary()
+        emu.close()
+        print(json.dumps(summary), flush=True)
+    return 0
+
+
+def cmd_drone_check(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from monoexplore.backends.check import drone_check
+    from monoexplore.eval.report import atomic_write
+
+    options = {}
+    if args.ports is not None:
+        from monoexplore.backends.tello.drone import TelloConfig
+
+        options["tello_config"] = TelloConfig(ports=_tello_ports(args.ports))
+    result = drone_check(args.drone, args.seconds, **options)
+    for k in ("backend", "battery_pct", "video_fps", "image_size", "decode_ms_p50",
+              "navdata_hz", "altimeter_hz", "command_rtt_ms_p50", "connect_s"):
+        print(f"{k:20s} {result[k]}")
+    if args.json:
+        atomic_write(Path(args.json), json.dumps(result, indent=2) + "\n")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:

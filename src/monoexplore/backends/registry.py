@@ -92,6 +92,9 @@ class Backend:
     #: (issue 14) the simulator's fault hooks (``set_wind``, ``kill_render_worker``,
     #: ``worker_status``) for fault injection only; None for hardware
     fault_hooks: Any | None = None
+    #: (issue 15) a hardware link's measurements for ``drone check`` (``round_trip_ms``,
+    #: ``counters``, ``decode_ms``); None for the simulator
+    diagnostics: Any | None = None
 
     def close(self) -> None:
         self.drone.close()
@@ -114,9 +117,32 @@ def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, A
     return Backend(DroneHandle(sim), sim.truth, caps, SimFaultHooks(sim))
 
 
+def tello_capabilities(camera_latency_s: float = 0.1) -> DroneCapabilities:
+    """A Tello as its SDK describes it: state ~10 Hz with velocities (dm/s), a ToF height
+    sensor (read from the state string: same rate; no echo above ~8 m *check*), 30 fps video,
+    sticks applied by the drone's own controller."""
+    return DroneCapabilities(
+        name="tello", camera_rate_hz=30.0, camera_latency_s=camera_latency_s,
+        navdata_rate_hz=10.0, navdata_has_velocity=True, altimeter_rate_hz=10.0,
+        altimeter_max_range_m=8.0, control_delay_s=0.05, simulated=False)
+
+
+def _open_tello(host: str | None, room: object, seed: int,
+                options: Mapping[str, Any]) -> Backend:
+    """A Tello at ``host`` (default its own 192.168.10.1). ``room`` and ``seed`` mean nothing
+    to hardware. Options: ``tello_config`` (a ``TelloConfig``: ports, stick scale, link-loss
+    times), ``camera`` (a ``CameraModel`` overriding the Tello's default calibration)."""
+    from monoexplore.backends.tello.drone import TelloConfig, TelloDiagnostics, TelloDrone
+
+    cfg = options.get("tello_config") or TelloConfig()
+    drone = TelloDrone(host or "192.168.10.1", cfg, camera=options.get("camera"))
+    return Backend(DroneHandle(drone), None, tello_capabilities(cfg.camera_latency_s), None,
+                   TelloDiagnostics(drone))
+
+
 Opener = Callable[[str | None, object, int, Mapping[str, Any]], Backend]
 #: backend name -> opener; hardware backends (issue 15) register here
-BACKENDS: Mapping[str, Opener] = MappingProxyType({"sim": _open_sim})
+BACKENDS: Mapping[str, Opener] = MappingProxyType({"sim": _open_sim, "tello": _open_tello})
 
 
 def parse_drone_spec(spec: str) -> tuple[str, str | None]:

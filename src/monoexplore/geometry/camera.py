@@ -194,3 +194,11 @@ def ardrone_front_camera() -> CameraModel:
     xd = half * (1 + k1 * r2 + k2 * r2 * r2) + p2 * (r2 + 2 * half * half)
     fx = 320.0 / xd
     return CameraModel(640, 360, fx, fx, 320.0, 180.0, k1, k2, p1, p2, 0.0, "ardrone_front")
+
+
+def tello_camera() -> CameraModel:
+    """A DJI/Ryze Tello's front camera as it streams (960x720, plumb-bob): tello_ros's
+    ``camera_info.yaml`` (other units within ~0.5 % in f, +-30 px in c; ~55 deg horizontal
+    field of view; ../shared/HARDWARE.md). Calibrate your own with ``monoexplore calibrate``."""
+    return CameraModel(960, 720, 921.2, 919.0, 459.9, 351.2, -0.0335, 0.1052, 0.0013, -0.0066,
+                       0.0, "tello_front")

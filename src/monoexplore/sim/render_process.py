@@ -16,7 +16,6 @@ to in-process rendering with the same seed (tested). Also usable synchronously (
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import pickle
 import select
@@ -255,5 +254,9 @@ class ProcessRenderer:
         self.close()
 
     def __del__(self) -> None:
-        with contextlib.suppress(Exception):  # interpreter shutdown: nothing to report to
+        # no module globals here: ``contextlib`` may be gone at interpreter shutdown (it
+        # printed "Exception ignored in ProcessRenderer.__del__" after an emulator run)
+        try:  # noqa: SIM105 -- shutdown: nothing left to free or report
             self.close()
+        except Exception:
+            pass

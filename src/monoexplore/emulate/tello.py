@@ -1,0 +1,404 @@
+"""``monoexplore emulate tello``: our simulator on the wall clock behind the Tello SDK 2.0
+protocol, so that the Tello backend (and clients we did not write) can be tested without a
+drone. UDP on ``host``: commands and replies on the command port; the ``key:value;`` state
+string at 10 Hz to the client's state port after ``command``; 960x720 H.264 (libx264 through
+PyAV, SPS/PPS before every IDR) in 1460-byte datagrams to its video port after ``streamon``;
+auto-land after 15 s without any command. Link faults (loss, delay, jitter, reordering) can be
+injected on everything the emulator sends.
+
+The drone under the protocol is the simulated AR.Drone-like vehicle (its dynamics, sensors
+and inner controller) with the Tello's camera calibration; ``rc`` sticks map to its
+normalised command by :func:`~monoexplore.backends.tello.protocol.cmd_from_rc`. The camera is
+mounted level (the real Tello's is pitched down ~12 deg: not modelled yet). The emulator
+writes its own ground-truth log (TUM trajectory + a JSON summary) for scoring.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import heapq
+import json
+import logging
+import math
+import random
+import socket
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from monoexplore.backends.tello.protocol import (
+    TelloPorts,
+    TelloProtocolError,
+    cmd_from_rc,
+    format_state,
+    packetize,
+    parse_rc,
+    state_from_navdata,
+)
+from monoexplore.errors import ConfigError
+from monoexplore.geometry.camera import CameraModel, tello_camera
+from monoexplore.messages import Altimeter, CmdVel, FlightState, Image, Navdata
+
+log = logging.getLogger(__name__)
+
+AUTO_LAND_S = 15.0  # the Tello lands after this long without any command
+STATE_PERIOD_S = 0.1  # ~10 Hz
+
+
+@dataclass(frozen=True, slots=True)
+class LinkFaults:
+    """Faults on every datagram the emulator sends: ``loss`` (probability), ``delay_ms`` plus
+    uniform ``jitter_ms``, ``reorder`` (probability that a datagram is held back behind the
+    next one)."""
+
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    reorder: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "reorder"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v < 1.0):
+                raise ConfigError(f"--{name} must be a probability in [0, 1), got {v}")
+        for name in ("delay_ms", "jitter_ms"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 10_000.0):
+                raise ConfigError(f"--{name.replace('_', '-')} must be in [0, 10000], got {v}")
+
+
+class _Outbox:
+    """Datagrams due at a time (faults applied), sent by :meth:`flush`."""
+
+    def __init__(self, sock: socket.socket, faults: LinkFaults) -> None:
+        self.sock, self.faults = sock, faults
+        self.rng = random.Random(faults.seed)
+        self._heap: list[tuple[int, int, bytes, tuple[str, int]]] = []
+        self._n = 0
+        self.sent = self.lost = 0
+
+    def put(self, data: bytes, addr: tuple[str, int], now_ns: int) -> None:
+        f = self.faults
+        if f.loss and self.rng.random() < f.loss:
+            self.lost += 1
+            return
+        due = now_ns + int((f.delay_ms + f.jitter_ms * self.rng.random()) * 1e6)
+        if f.reorder and self.rng.random() < f.reorder:
+            due += 2_000_000  # behind what follows within 2 ms
+        self._n += 1
+        heapq.heappush(self._heap, (due, self._n, data, addr))
+
+    def flush(self, now_ns: int) -> None:
+        while self._heap and self._heap[0][0] <= now_ns:
+            _, _, data, addr = heapq.heappop(self._heap)
+            try:
+                self.sock.sendto(data, addr)
+                self.sent += 1
+            except OSError as exc:  # the client went away: a drone keeps sending
+                log.debug("tello emulator: send to %s failed: %s", addr, exc)
+
+
+class _Encoder:
+    """libx264 through PyAV, tuned for latency: ultrafast, zerolatency, no B-frames, one slice,
+    a GOP of ``gop`` frames and SPS/PPS repeated before every IDR."""
+
+    def __init__(self, width: int, height: int, fps: float, gop: int = 15) -> None:
+        import av
+
+        cc = av.CodecContext.create("libx264", "w")
+        cc.width, cc.height, cc.pix_fmt = width, height, "yuv420p"
+        cc.time_base = Fraction(1, max(1, round(fps)))
+        cc.framerate = Fraction(max(1, round(fps)), 1)
+        cc.thread_count = 1
+        cc.options = {"preset": "ultrafast", "tune": "zerolatency", "bf": "0", "g": str(gop),
+                      "x264-params": "repeat-headers=1:sliced-threads=0"}
+        self._av, self._cc, self._pts = av, cc, 0
+
+    def encode(self, image: np.ndarray) -> list[bytes]:
+        av = self._av
+        fmt = "gray" if image.ndim == 2 else "rgb24"
+        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format=fmt)
+        frame = frame.reformat(format="yuv420p")
+        frame.pts = self._pts
+        self._pts += 1
+        return [bytes(p) for p in self._cc.encode(frame)]
+
+
+class TelloEmulator:
+    """The simulator in ``room`` flying on the wall clock behind the Tello protocol."""
+
+    def __init__(self, room: Any, seed: int = 1, host: str = "127.0.0.1",
+                 ports: TelloPorts | None = None, faults: LinkFaults | None = None,
+                 fps: float = 30.0, camera: CameraModel | None = None,
+                 truth_log: Path | None = None, client_host: str | None = None) -> None:
+        from monoexplore.sim.drone import SimConfig, make_sim_drone
+
+        if not (math.isfinite(fps) and 1.0 <= fps <= 30.0):
+            raise ConfigError(f"--fps must be in [1, 30], got {fps}")
+        self.ports, self.faults = ports or TelloPorts(), faults or LinkFaults()
+        self.camera = camera or tello_camera()
+        base = SimConfig()
+        # rendering in the worker process: any thread may run the emulator (an OpenGL
+        # context belongs to the thread that made it), and frames render beside the physics
+        cfg = dataclasses.replace(base, camera=self.camera, render_worker=True,
+                                  sensors=dataclasses.replace(base.sensors,
+                                                              camera_rate_hz=float(fps)))
+        self.sim = make_sim_drone(room, seed=seed, config=cfg)
+        self.fps = fps
+        self.cmd_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.cmd_sock.bind((host, self.ports.command))
+        except OSError as exc:
+            self.sim.close()
+            raise ConfigError(f"cannot listen on UDP {host}:{self.ports.command}: "
+                              f"{exc.strerror} (port in use?)") from exc
+        self.cmd_sock.setblocking(False)
+        self.address = self.cmd_sock.getsockname()
+        self.out_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.out_sock.bind((host, 0))
+        self.outbox = _Outbox(self.out_sock, self.faults)
+        self.replies = _Outbox(self.cmd_sock, LinkFaults(delay_ms=self.faults.delay_ms,
+                                                          jitter_ms=self.faults.jitter_ms))
+        self.client_host = client_host  # None: whoever sent `command`
+        self.client: str | None = None
+        self.sdk = self.stream = False
+        self._encoder: _Encoder | None = None
+        self._pending: list[tuple[str, tuple[str, int], float]] = []  # (wait-for, addr, deadline)
+        self._nav: Navdata | None = None
+        self._alt: Altimeter | None = None
+        self._last_cmd_s = 0.0
+        self._t0: float | None = None
+        self._next_state_s = 0.0
+        self._motor_s = 0.0
+        self._start_z = float(self.sim.truth.position[2])
+        self.counters = {"commands": 0, "rc": 0, "frames": 0, "video_datagrams": 0,
+                         "states": 0, "auto_landings": 0, "errors": 0}
+        self._truth_path = truth_log
+        self._truth_file = None
+        if truth_log is not None:
+            truth_log.parent.mkdir(parents=True, exist_ok=True)
+            self._truth_file = truth_log.open("w", encoding="utf-8")
+            self._truth_file.write("# timestamp tx ty tz qx qy qz qw  (TUM; unix time, the "
+                                   "emulated drone's body in the room frame)\n")
+        self._next_truth_s = 0.0
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def run(self, seconds: float | None = None, stop: Any = None) -> None:
+        """Serve until ``seconds`` of wall time have passed (None: until ``stop`` is set or
+        Ctrl-C). The simulator advances by the wall time elapsed at each step."""
+        self._t0 = time.monotonic()
+        self._last_cmd_s = 0.0
+        sim_ns = 0
+        try:
+            while True:
+                now = time.monotonic() - self._t0
+                if seconds is not None and now >= seconds:
+                    break
+                if stop is not None and stop.is_set():
+                    break
+                self._receive(now)
+                target_ns = int(now * 1e9)
+                # small steps: commands are read between them (a frame's render is the
+                # longest wait); catching up after a slow frame takes several steps
+                step = min(target_ns - sim_ns, 20_000_000)
+                if step > 0:
+                    for m in self.sim.spin(step):
+                        self._on_sensor(m, now)
+                    sim_ns += step
+                self._update(now)
+                self.outbox.flush(time.monotonic_ns())
+                self.replies.flush(time.monotonic_ns())
+                time.sleep(0.002)
+        finally:
+            self._finish()
+
+    def _receive(self, now: float) -> None:
+        while True:
+            try:
+                data, addr = self.cmd_sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            try:
+                text = data.decode("ascii").strip()
+            except UnicodeDecodeError:
+                self._reply("error", addr)
+                continue
+            self._handle(text, addr, now)
+
+    def _reply(self, text: str, addr: tuple[str, int]) -> None:
+        self.replies.put(text.encode("ascii"), addr, time.monotonic_ns())
+
+    def _handle(self, text: str, addr: tuple[str, int], now: float) -> None:
+        self.counters["commands"] += 1
+        self._last_cmd_s = now
+        if text == "command":
+            self.sdk, self.client = True, self.client_host or addr[0]
+            self._reply("ok", addr)
+            return
+        if not self.sdk:
+            return  # a Tello ignores everything before `command`
+        fs = self.sim.truth.flight_state
+        airborne = fs in (FlightState.FLYING, FlightState.HOVERING, FlightState.TAKING_OFF)
+        if text.startswith("rc"):
+            try:
+                sticks = parse_rc(text)
+            except TelloProtocolError:
+                self.counters["errors"] += 1
+                self._reply("error", addr)
+                return
+            self.counters["rc"] += 1
+            self.sim.send(cmd_from_rc(*sticks))
+            return
+        if text == "takeoff":
+            if fs is FlightState.LANDED:
+                self.sim.send(CmdVel())
+                self.sim.takeoff()
+                self._pending.append(("airborne", addr, now + 20.0))
+            else:
+                self._reply("error", addr)
+        elif text == "land":
+            if airborne:
+                self.sim.send(CmdVel())
+                self.sim.land()
+                self._pending.append(("landed", addr, now + 20.0))
+            else:
+                self._reply("error", addr)
+        elif text == "emergency":
+            self.sim.emergency()
+            self._reply("ok", addr)
+        elif text == "stop":
+            self.sim.send(CmdVel())
+            self._reply("ok", addr)
+        elif text in ("streamon", "streamoff"):
+            self.stream = text == "streamon"
+            self._reply("ok", addr)
+        elif text.startswith("speed "):
+            try:
+                ok = 10 <= float(text.split()[1]) <= 100
+            except (ValueError, IndexError):
+                ok = False
+            self._reply("ok" if ok else "error", addr)
+        elif text.endswith("?"):
+            self._reply(self._query(text[:-1]), addr)
+        else:
+            self.counters["errors"] += 1
+            self._reply(f"unknown command: {text}" if text.split()[0] not in (
+                "forward", "back", "left", "right", "up", "down", "cw", "ccw", "go", "flip",
+                "curve", "wifi") else "error Not supported by the emulator", addr)
+
+    def _query(self, q: str) -> str:
+        n = self._nav
+        if q == "battery":
+            return f"{round(self.sim.truth.battery_pct)}"
+        if q == "height":
+            return f"{round(self._height_cm() / 10)}dm"
+        if q == "tof":
+            return f"{round(self._tof_cm() * 10)}mm"
+        if q == "time":
+            return f"{round(self._motor_s)}s"
+        if q == "attitude" and n is not None:
+            s = state_from_navdata(n, 0.0)
+            return f"pitch:{round(s.pitch_deg)};roll:{round(s.roll_deg)};yaw:{round(s.yaw_deg)};"
+        if q == "sdk":
+            return "20"
+        if q == "sn":
+            return "0TQEMULATOR0001"
+        return "error"
+
+    def _height_cm(self) -> float:
+        return 100.0 * max(0.0, float(self.sim.truth.position[2]) - self._start_z)
+
+    def _tof_cm(self) -> float:
+        a = self._alt
+        return 10.0 if a is None or not math.isfinite(a.range_m) or a.range_m < 0.3 else (
+            100.0 * a.range_m)
+
+    def _on_sensor(self, m: object, now: float) -> None:
+        if isinstance(m, Navdata):
+            self._nav = m
+        elif isinstance(m, Altimeter):
+            self._alt = m
+        elif isinstance(m, Image) and self.stream and self.client is not None:
+            if self._encoder is None:
+                self._encoder = _Encoder(m.width, m.height, self.fps)
+            t = time.monotonic_ns()
+            for au in self._encoder.encode(m.data):
+                for d in packetize(au):
+                    self.outbox.put(d, (self.client, self.ports.video), t)
+                    self.counters["video_datagrams"] += 1
+            self.counters["frames"] += 1
+
+    def _update(self, now: float) -> None:
+        fs = self.sim.truth.flight_state
+        if fs in (FlightState.FLYING, FlightState.HOVERING):
+            self._motor_s = now  # roughly: motors on since take-off
+        keep = []
+        for what, addr, deadline in self._pending:
+            done = (fs in (FlightState.FLYING, FlightState.HOVERING) if what == "airborne"
+                    else fs is FlightState.LANDED)
+            if done:
+                self._reply("ok", addr)
+            elif now > deadline:
+                self._reply("error", addr)
+            else:
+                keep.append((what, addr, deadline))
+        self._pending = keep
+        if (fs in (FlightState.FLYING, FlightState.HOVERING)
+                and now - self._last_cmd_s > AUTO_LAND_S):
+            log.warning("tello emulator: %.0f s without a command: auto-landing", AUTO_LAND_S)
+            self.counters["auto_landings"] += 1
+            self.sim.send(CmdVel())
+            self.sim.land()
+            self._last_cmd_s = now
+        if self.sdk and self.client is not None and now >= self._next_state_s and (
+                self._nav is not None):
+            self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now - STATE_PERIOD_S)
+            st = state_from_navdata(self._nav, self._height_cm(), self._motor_s)
+            st = dataclasses.replace(st, tof_cm=self._tof_cm())
+            self.outbox.put(format_state(st), (self.client, self.ports.state),
+                            time.monotonic_ns())
+            self.counters["states"] += 1
+        if self._truth_file is not None and now >= self._next_truth_s:
+            self._next_truth_s = now + 0.05
+            self._write_truth()
+
+    def _write_truth(self) -> None:
+        tr = self.sim.truth
+        p = tr.position
+        half = 0.5 * tr.yaw
+        # the yaw-only quaternion is enough for a 2-D score; roll/pitch are small
+        qw, qz = math.cos(half), math.sin(half)
+        assert self._truth_file is not None
+        self._truth_file.write(f"{time.time():.4f} {p[0]:.4f} {p[1]:.4f} {p[2]:.4f} "
+                               f"0 0 {qz:.6f} {qw:.6f}\n")
+
+    def summary(self) -> dict[str, object]:
+        tr = self.sim.truth
+        return {"collisions": tr.collisions, "min_clearance_m": tr.min_clearance_m,
+                "flight_time_s": round(tr.flight_time_s, 2),
+                "path_length_m": round(tr.path_length_m, 2),
+                "video_datagrams_lost": self.outbox.lost, **self.counters}
+
+    def _finish(self) -> None:
+        if self._truth_file is not None:
+            self._truth_file.close()
+            self._truth_file = None
+            assert self._truth_path is not None
+            self._truth_path.with_suffix(".json").write_text(
+                json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+
+    def close(self) -> None:
+        self._finish()
+        for s in (self.cmd_sock, self.out_sock):
+            with contextlib.suppress(OSError):
+                s.close()
+        self.sim.close()
