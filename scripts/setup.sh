@@ -61,7 +61,13 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   say "installing monoexplore${extras} into .venv (first run takes a minute)"
   .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
   .venv/bin/python -m pip install -q -e ".${extras}" 2>&1 | grep -vE '^(WARNING: Location|  )' || true
-  .venv/bin/python -c "import monoexplore, mujoco, cv2" 
+  if [ "${extras}" = "[dev]" ]; then
+    # a Tello client we did not write, for the emulator's tests; --no-deps: its
+    # opencv-python pin would fight our opencv-python-headless (it needs only av and numpy)
+    .venv/bin/python -m pip install -q --no-deps "djitellopy==2.5.0" 2>&1 \
+      | grep -vE '^(WARNING: Location|  )' || true
+  fi
+  .venv/bin/python -c "import monoexplore, mujoco, cv2, av"
   touch "$stamp"
 fi
 say "ready: $(.venv/bin/python --version), $(.venv/bin/python -c 'import mujoco; print("mujoco", mujoco.__version__)')"
