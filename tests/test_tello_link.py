@@ -73,7 +73,7 @@ def test_the_backend_flies_the_emulated_tello(emulator):
     floor. Every conversion on both sides, through real sockets and a real H.264 stream."""
     backend = open_backend("tello:127.0.0.1", None, 0,
                            tello_config=TelloConfig(ports=emulator.ports))
-    drone, truth = backend.drone, emulator.emu.sim.truth
+    drone, truth = backend.drone, emulator.emu.truth
     try:
         assert backend.truth is None and backend.capabilities.name == "tello"
         msgs = _spin_for(drone, 2.0)
@@ -197,8 +197,8 @@ def test_auto_land_after_fifteen_silent_seconds(monkeypatch):
         c.command_ok("takeoff", 20.0)
         time.sleep(3.0)  # no command for > 1 s
         assert e.emu.counters["auto_landings"] == 1
-        assert e.emu.sim.truth.flight_state in (FlightState.LANDING, FlightState.LANDED)
-        assert np.isfinite(e.emu.sim.truth.position).all()
+        assert e.emu.truth.flight_state in (FlightState.LANDING, FlightState.LANDED)
+        assert np.isfinite(e.emu.truth.position).all()
     finally:
         c.close()
         e.close()

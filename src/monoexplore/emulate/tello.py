@@ -137,7 +137,8 @@ class TelloEmulator:
                  ports: TelloPorts | None = None, faults: LinkFaults | None = None,
                  fps: float = 30.0, camera: CameraModel | None = None,
                  truth_log: Path | None = None, client_host: str | None = None) -> None:
-        from monoexplore.sim.drone import SimConfig, make_sim_drone
+        from monoexplore.backends import open_backend
+        from monoexplore.sim.drone import SimConfig
 
         if not (math.isfinite(fps) and 1.0 <= fps <= 30.0):
             raise ConfigError(f"--fps must be in [1, 30], got {fps}")
@@ -149,13 +150,15 @@ class TelloEmulator:
         cfg = dataclasses.replace(base, camera=self.camera, render_worker=True,
                                   sensors=dataclasses.replace(base.sensors,
                                                               camera_rate_hz=float(fps)))
-        self.sim = make_sim_drone(room, seed=seed, config=cfg)
+        self._backend = open_backend("sim", room, seed, sim_config=cfg)
+        self.sim = self._backend.drone  # the Drone protocol; its truth beside it
+        self.truth = self._backend.truth
         self.fps = fps
         self.cmd_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.cmd_sock.bind((host, self.ports.command))
         except OSError as exc:
-            self.sim.close()
+            self._backend.close()
             raise ConfigError(f"cannot listen on UDP {host}:{self.ports.command}: "
                               f"{exc.strerror} (port in use?)") from exc
         self.cmd_sock.setblocking(False)
@@ -176,7 +179,7 @@ class TelloEmulator:
         self._t0: float | None = None
         self._next_state_s = 0.0
         self._motor_s = 0.0
-        self._start_z = float(self.sim.truth.position[2])
+        self._start_z = float(self.truth.position[2])
         self.counters = {"commands": 0, "rc": 0, "frames": 0, "video_datagrams": 0,
                          "states": 0, "auto_landings": 0, "errors": 0}
         self._truth_path = truth_log
@@ -246,7 +249,7 @@ class TelloEmulator:
             return
         if not self.sdk:
             return  # a Tello ignores everything before `command`
-        fs = self.sim.truth.flight_state
+        fs = self.truth.flight_state
         airborne = fs in (FlightState.FLYING, FlightState.HOVERING, FlightState.TAKING_OFF)
         if text.startswith("rc"):
             try:
@@ -298,7 +301,7 @@ class TelloEmulator:
     def _query(self, q: str) -> str:
         n = self._nav
         if q == "battery":
-            return f"{round(self.sim.truth.battery_pct)}"
+            return f"{round(self.truth.battery_pct)}"
         if q == "height":
             return f"{round(self._height_cm() / 10)}dm"
         if q == "tof":
@@ -315,7 +318,7 @@ class TelloEmulator:
         return "error"
 
     def _height_cm(self) -> float:
-        return 100.0 * max(0.0, float(self.sim.truth.position[2]) - self._start_z)
+        return 100.0 * max(0.0, float(self.truth.position[2]) - self._start_z)
 
     def _tof_cm(self) -> float:
         a = self._alt
@@ -338,7 +341,7 @@ class TelloEmulator:
             self.counters["frames"] += 1
 
     def _update(self, now: float) -> None:
-        fs = self.sim.truth.flight_state
+        fs = self.truth.flight_state
         if fs in (FlightState.FLYING, FlightState.HOVERING):
             self._motor_s = now  # roughly: motors on since take-off
         keep = []
@@ -372,7 +375,7 @@ class TelloEmulator:
             self._write_truth()
 
     def _write_truth(self) -> None:
-        tr = self.sim.truth
+        tr = self.truth
         p = tr.position
         half = 0.5 * tr.yaw
         # the yaw-only quaternion is enough for a 2-D score; roll/pitch are small
@@ -382,7 +385,7 @@ class TelloEmulator:
                                f"0 0 {qz:.6f} {qw:.6f}\n")
 
     def summary(self) -> dict[str, object]:
-        tr = self.sim.truth
+        tr = self.truth
         return {"collisions": tr.collisions, "min_clearance_m": tr.min_clearance_m,
                 "flight_time_s": round(tr.flight_time_s, 2),
                 "path_length_m": round(tr.path_length_m, 2),
@@ -401,4 +404,4 @@ class TelloEmulator:
         for s in (self.cmd_sock, self.out_sock):
             with contextlib.suppress(OSError):
                 s.close()
-        self.sim.close()
+        self._backend.close()
