@@ -94,3 +94,29 @@ def test_explore_refuses_an_unknown_backend_before_take_off(tmp_path, capsys) ->
     err = capsys.readouterr().err
     assert "unknown backend 'bebop'" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_sensor_topics_take_their_rates_from_the_declared_capabilities() -> None:
+    """Issue 12/15: the liveness limits of /drone/* follow the backend. At the simulator's
+    rates the table is exactly the one the mission always had; a Tello's 10 Hz state is not
+    stale at the AR.Drone's 0.1 s (2.5 periods: 0.25 s) and its minimum rate is 5 Hz."""
+    from monoexplore.backends.registry import tello_capabilities
+    from monoexplore.bus import InputWatch
+    from monoexplore.mission.topics import mission_registry
+    from monoexplore.sim.drone import SimConfig
+
+    s = SimConfig().sensors
+    sim_caps = DroneCapabilities("sim", s.camera_rate_hz, s.camera_latency_s, s.navdata_rate_hz,
+                                 True, s.altimeter_rate_hz, s.altimeter_max_range_m, 0.0, True)
+    assert dict(mission_registry(sim_caps)) == dict(mission_registry())
+    tello = mission_registry(tello_capabilities())
+    nav = tello["/drone/navdata"]
+    assert (nav.rate_hz, nav.stale_after_s, nav.min_rate_hz) == (10.0, 0.25, 5.0)
+    assert tello["/drone/image"] == mission_registry()["/drone/image"]  # 30 fps both
+    assert tello["/drone/altimeter"].stale_after_s == 0.25
+    watch, old = InputWatch(nav), InputWatch(mission_registry()["/drone/navdata"])
+    for k in range(30):  # 10 Hz for 3 s
+        watch.observe(k * 100_000_000)
+        old.observe(k * 100_000_000)
+    at = 29 * 100_000_000 + 150_000_000  # 0.15 s after the last state
+    assert watch.status(at).ok and not old.status(at).alive

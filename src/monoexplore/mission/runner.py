@@ -65,10 +65,11 @@ class Mission:
     """The nodes on one bus around one drone; ``tick()`` advances one control period."""
 
     def __init__(self, drone: Drone, config: MissionConfig, auto_start: bool = True,
-                 fault_hooks: object | None = None) -> None:
+                 fault_hooks: object | None = None, capabilities: object | None = None) -> None:
         m = config.mission
         self.config, self.drone = config, drone
-        self.bus = Bus(drone.clock, mission_registry())
+        # the sensor topics' rates and staleness from what the backend declares
+        self.bus = Bus(drone.clock, mission_registry(capabilities))
         self.profile = CpuProfile()  # CPU per stage (issue 13): report.stage_cpu_ms_per_s
         self.bus.use_profile(self.profile)
         self._profiling = False
@@ -267,7 +268,8 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
         backend.close()
         raise ConfigError(f"--drone {drone}: explore scores a run against the simulator's "
                           "ground truth; fly hardware from the station")
-    mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks)
+    mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks,
+                      capabilities=backend.capabilities)
     truth = TruthLog(backend.truth)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 from monoexplore.bus import TopicRegistry, TopicSpec, default_registry
 from monoexplore.messages import Event, Path, PointCloud, PoseStamped
 
@@ -57,7 +60,32 @@ GROUND_COMMAND = TopicSpec(
                 "the communication node's answers (mission/commands.py)")
 
 
-def mission_registry() -> TopicRegistry:
-    return default_registry().extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH,
-                                       GROUND_COMMAND, SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS,
-                                       BLANK_VIEW, FLOOR_POINTS)
+#: sensor topic -> the capability that gives its rate (issue 12: a backend declares them)
+_SENSOR_RATES = {"/drone/image": "camera_rate_hz", "/drone/navdata": "navdata_rate_hz",
+                 "/drone/altimeter": "altimeter_rate_hz"}
+#: a sensor is stale after this many of its periods (at least the table's own limit)
+STALE_PERIODS = 2.5
+
+
+def sensor_spec(spec: TopicSpec, rate_hz: float) -> TopicSpec:
+    """``spec`` for a drone that delivers it at ``rate_hz``: stale after ``STALE_PERIODS``
+    periods but never sooner than the table says, the minimum rate at most half the rate
+    (the table's rows are the simulator's: at its rates nothing changes -- tested)."""
+    stale = None if spec.stale_after_s is None else max(spec.stale_after_s,
+                                                        STALE_PERIODS / rate_hz)
+    low = None if spec.min_rate_hz is None else min(spec.min_rate_hz, 0.5 * rate_hz)
+    return dataclasses.replace(spec, rate_hz=float(rate_hz), stale_after_s=stale,
+                               min_rate_hz=low)
+
+
+def mission_registry(capabilities: Any | None = None) -> TopicRegistry:
+    """The mission's topics; with a backend's ``capabilities`` (``DroneCapabilities``), the
+    drone's sensor topics at the rates it declares (a Tello's 10 Hz state is not stale at
+    the AR.Drone's 0.1 s)."""
+    base = default_registry()
+    if capabilities is not None:
+        base = TopicRegistry(
+            sensor_spec(spec, getattr(capabilities, _SENSOR_RATES[spec.name]))
+            if spec.name in _SENSOR_RATES else spec for spec in base.values())
+    return base.extended(SLAM_STATUS, SLAM_MAP, MISSION_STATE, PLANNER_PATH, GROUND_COMMAND,
+                         SLAM_SEEN, VIEW_ORIGIN, VIEW_POINTS, BLANK_VIEW, FLOOR_POINTS)

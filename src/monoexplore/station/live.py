@@ -116,7 +116,8 @@ class LiveSession:
         self.backend = open_backend(self.drone_spec, self.room, self.seed)
         self.drone = self.backend.drone
         self.mission = Mission(self.drone, self.mcfg, auto_start=False,
-                               fault_hooks=self.backend.fault_hooks)
+                               fault_hooks=self.backend.fault_hooks,
+                               capabilities=self.backend.capabilities)
         self.bus = self.mission.bus
         self.tap = StationTap(self.bus, self.cfg)
         self.camera = self.drone.camera
