@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -148,3 +149,23 @@ def test_pave_frames_come_back_whole_from_any_split_of_the_tcp_stream():
         assert [len(b) for _, b in got] == [100 + 50 * k for k in range(6)]
         assert got[3][0].frame_type == FRAME_IDR and got[3][0].display_wh == (640, 360)
         assert r.skipped == 4  # the junk before the first signature
+
+
+def test_ardrone_sdks_video_decoder_rejects_a_frame_laid_out_as_the_sdk_says():
+    """The evidence for the client bug the link test pins: one real x264 frame in a PaVE
+    header as ``video_encapsulation.h`` lays it out -- our reader and PyAV decode it, and
+    ardrone-sdk 0.4.4's decoder refuses it on its size check (it indexes the codec byte as
+    the header size)."""
+    import av
+
+    video = pytest.importorskip("ardrone.video", reason="pip install ardrone-sdk==0.4.4")
+    from monoexplore.emulate.link import H264Encoder
+
+    img = (np.random.default_rng(0).random((48, 64)) * 255).astype(np.uint8)
+    (au,) = H264Encoder(64, 48, 30.0).encode(img)
+    pave = pack_pave(PaveHeader(len(au), 1, 0, FRAME_IDR, (64, 48), (64, 48)), au)
+    ((h, payload),) = list(PaveReader().feed(pave))
+    assert h.header_size == 64 and payload == au
+    assert len(av.CodecContext.create("h264", "r").decode(av.Packet(payload))) == 1
+    with pytest.raises(video.DecodeError, match="size did not match"):
+        video.Decoder().decode(pave)

@@ -120,7 +120,7 @@ def test_rc_takes_four_integers_within_the_sticks():
 
 
 def _encoded_frames(n: int = 20) -> list[bytes]:
-    from monoexplore.emulate.tello import _Encoder
+    from monoexplore.emulate.link import H264Encoder as _Encoder
 
     rng = np.random.default_rng(3)
     img = (rng.random((72, 96)) * 255).astype(np.uint8)

@@ -449,13 +449,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after S seconds (default: until Ctrl-C)")
     e.set_defaults(func=cmd_emulate_tello)
 
+    e = esub.add_parser("ardrone", help="the AR.Drone 2.0 (AT commands, navdata, PaVE video)")
+    e.add_argument("--room", default="airlab", help=room_help)
+    e.add_argument("--seed", type=_nonnegative_int, default=1)
+    e.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    e.add_argument("--ports", default="5554,5555,5556", metavar="NAVDATA,VIDEO,AT",
+                   help="navdata (UDP), video (TCP), AT commands (UDP)")
+    e.add_argument("--loss", type=float, default=0.0, help="navdata datagram loss probability")
+    e.add_argument("--delay-ms", type=float, default=0.0)
+    e.add_argument("--jitter-ms", type=float, default=0.0)
+    e.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
+    e.add_argument("--truth", default=None, metavar="FILE",
+                   help="write the emulated drone's true trajectory (TUM) and FILE.json")
+    e.add_argument("--seconds", type=_positive_float, default=None,
+                   help="stop after S seconds (default: until Ctrl-C)")
+    e.set_defaults(func=cmd_emulate_ardrone)
+
     s = sub.add_parser("drone", help="a drone backend on the ground: connect and measure")
     dsub = s.add_subparsers(dest="drone_cmd", required=True, metavar="ACTION")
     d = dsub.add_parser("check", help="connect, stream a few seconds without taking off, "
                         "print battery, video fps, decode time, navdata rate, link latency")
     d.add_argument("--drone", required=True, metavar="NAME[:HOST]", help=DRONE_HELP)
-    d.add_argument("--ports", default=None, metavar="CMD,STATE,VIDEO",
-                   help="tello: the drone's command port and this side's state and video ports")
+    d.add_argument("--ports", default=None, metavar="P1,P2,P3",
+                   help="tello: CMD,STATE,VIDEO (the drone's command port, this side's state "
+                   "and video ports); ardrone: NAVDATA,VIDEO,AT (the drone's)")
     d.add_argument("--seconds", type=_positive_float, default=5.0)
     d.add_argument("--json", default=None)
     d.set_defaults(func=cmd_drone_check)
@@ -581,10 +598,44 @@ def _tello_ports(text: str):
     return TelloPorts(cmd, state, video)
 
 
+def _ardrone_ports(text: str):
+    from monoexplore.backends.ardrone.protocol import ArdronePorts
+    from monoexplore.errors import ConfigError
+
+    try:
+        nav, video, at = (int(p) for p in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--ports {text!r}: need three port numbers NAVDATA,VIDEO,AT"
+                          ) from None
+    return ArdronePorts(nav, video, at)
+
+
+def cmd_emulate_ardrone(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from monoexplore.emulate.ardrone import ArdroneEmulator
+    from monoexplore.emulate.link import LinkFaults
+
+    faults = LinkFaults(args.loss, args.delay_ms, args.jitter_ms, args.reorder, args.seed)
+    emu = ArdroneEmulator(args.room, args.seed, args.host, _ardrone_ports(args.ports), faults,
+                          truth_log=Path(args.truth) if args.truth else None)
+    p = emu.ports
+    print(f"ardrone emulator on {args.host} (room {args.room}, seed {args.seed}): navdata "
+          f"udp:{p.navdata}, video tcp:{p.video}, AT udp:{p.at}; Ctrl-C stops", flush=True)
+    try:
+        emu.run(args.seconds)
+    finally:
+        summary = emu.summary()
+        emu.close()
+        print(json.dumps(summary), flush=True)
+    return 0
+
+
 def cmd_emulate_tello(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from monoexplore.emulate.tello import LinkFaults, TelloEmulator
+    from monoexplore.emulate.link import LinkFaults
+    from monoexplore.emulate.tello import TelloEmulator
 
     faults = LinkFaults(args.loss, args.delay_ms, args.jitter_ms, args.reorder, args.seed)
     emu = TelloEmulator(args.room, args.seed, args.host, _tello_ports(args.ports), faults,
@@ -609,10 +660,14 @@ def cmd_drone_check(args: argparse.Namespace) -> int:
     from monoexplore.eval.report import atomic_write
 
     options = {}
-    if args.ports is not None:
+    if args.ports is not None and args.drone.startswith("tello"):
         from monoexplore.backends.tello.drone import TelloConfig
 
         options["tello_config"] = TelloConfig(ports=_tello_ports(args.ports))
+    elif args.ports is not None and args.drone.startswith("ardrone"):
+        from monoexplore.backends.ardrone.drone import ArdroneConfig
+
+        options["ardrone_config"] = ArdroneConfig(ports=_ardrone_ports(args.ports))
     result = drone_check(args.drone, args.seconds, **options)
     for k in ("backend", "battery_pct", "video_fps", "image_size", "decode_ms_p50",
               "navdata_hz", "altimeter_hz", "command_rtt_ms_p50", "connect_s"):

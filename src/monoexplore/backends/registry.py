@@ -140,9 +140,35 @@ def _open_tello(host: str | None, room: object, seed: int,
                    TelloDiagnostics(drone))
 
 
+def ardrone_capabilities(full_navdata: bool = True,
+                         camera_latency_s: float = 0.075) -> DroneCapabilities:
+    """An AR.Drone 2.0: navdata 200 Hz (15 Hz in demo mode) with optical-flow velocities and
+    the ultrasound altitude in the same packets, 30 fps front camera; tum_ardrone's delays
+    (video 75 ms, control 100 ms)."""
+    rate = 200.0 if full_navdata else 15.0
+    return DroneCapabilities(
+        name="ardrone", camera_rate_hz=30.0, camera_latency_s=camera_latency_s,
+        navdata_rate_hz=rate, navdata_has_velocity=True, altimeter_rate_hz=rate,
+        altimeter_max_range_m=6.0, control_delay_s=0.1, simulated=False)
+
+
+def _open_ardrone(host: str | None, room: object, seed: int,
+                  options: Mapping[str, Any]) -> Backend:
+    """An AR.Drone 2.0 at ``host`` (default its own 192.168.1.1). Options: ``ardrone_config``
+    (an ``ArdroneConfig``: ports, navdata mode, latencies), ``camera``."""
+    from monoexplore.backends.ardrone.drone import ArdroneConfig, ArdroneDiagnostics, ArdroneDrone
+
+    cfg = options.get("ardrone_config") or ArdroneConfig()
+    drone = ArdroneDrone(host or "192.168.1.1", cfg, camera=options.get("camera"))
+    return Backend(DroneHandle(drone), None,
+                   ardrone_capabilities(cfg.full_navdata, cfg.camera_latency_s), None,
+                   ArdroneDiagnostics(drone))
+
+
 Opener = Callable[[str | None, object, int, Mapping[str, Any]], Backend]
 #: backend name -> opener; hardware backends (issue 15) register here
-BACKENDS: Mapping[str, Opener] = MappingProxyType({"sim": _open_sim, "tello": _open_tello})
+BACKENDS: Mapping[str, Opener] = MappingProxyType({"sim": _open_sim, "tello": _open_tello,
+                                                   "ardrone": _open_ardrone})
 
 
 def parse_drone_spec(spec: str) -> tuple[str, str | None]:

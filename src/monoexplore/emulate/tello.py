@@ -17,19 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import heapq
 import json
 import logging
 import math
-import random
 import socket
 import time
-from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from monoexplore.backends.tello.protocol import (
     TelloPorts,
@@ -40,6 +34,7 @@ from monoexplore.backends.tello.protocol import (
     parse_rc,
     state_from_navdata,
 )
+from monoexplore.emulate.link import H264Encoder, LinkFaults, Outbox
 from monoexplore.errors import ConfigError
 from monoexplore.geometry.camera import CameraModel, tello_camera
 from monoexplore.messages import Altimeter, CmdVel, FlightState, Image, Navdata
@@ -48,86 +43,6 @@ log = logging.getLogger(__name__)
 
 AUTO_LAND_S = 15.0  # the Tello lands after this long without any command
 STATE_PERIOD_S = 0.1  # ~10 Hz
-
-
-@dataclass(frozen=True, slots=True)
-class LinkFaults:
-    """Faults on every datagram the emulator sends: ``loss`` (probability), ``delay_ms`` plus
-    uniform ``jitter_ms``, ``reorder`` (probability that a datagram is held back behind the
-    next one)."""
-
-    loss: float = 0.0
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
-    reorder: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("loss", "reorder"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v < 1.0):
-                raise ConfigError(f"--{name} must be a probability in [0, 1), got {v}")
-        for name in ("delay_ms", "jitter_ms"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 10_000.0):
-                raise ConfigError(f"--{name.replace('_', '-')} must be in [0, 10000], got {v}")
-
-
-class _Outbox:
-    """Datagrams due at a time (faults applied), sent by :meth:`flush`."""
-
-    def __init__(self, sock: socket.socket, faults: LinkFaults) -> None:
-        self.sock, self.faults = sock, faults
-        self.rng = random.Random(faults.seed)
-        self._heap: list[tuple[int, int, bytes, tuple[str, int]]] = []
-        self._n = 0
-        self.sent = self.lost = 0
-
-    def put(self, data: bytes, addr: tuple[str, int], now_ns: int) -> None:
-        f = self.faults
-        if f.loss and self.rng.random() < f.loss:
-            self.lost += 1
-            return
-        due = now_ns + int((f.delay_ms + f.jitter_ms * self.rng.random()) * 1e6)
-        if f.reorder and self.rng.random() < f.reorder:
-            due += 2_000_000  # behind what follows within 2 ms
-        self._n += 1
-        heapq.heappush(self._heap, (due, self._n, data, addr))
-
-    def flush(self, now_ns: int) -> None:
-        while self._heap and self._heap[0][0] <= now_ns:
-            _, _, data, addr = heapq.heappop(self._heap)
-            try:
-                self.sock.sendto(data, addr)
-                self.sent += 1
-            except OSError as exc:  # the client went away: a drone keeps sending
-                log.debug("tello emulator: send to %s failed: %s", addr, exc)
-
-
-class _Encoder:
-    """libx264 through PyAV, tuned for latency: ultrafast, zerolatency, no B-frames, one slice,
-    a GOP of ``gop`` frames and SPS/PPS repeated before every IDR."""
-
-    def __init__(self, width: int, height: int, fps: float, gop: int = 15) -> None:
-        import av
-
-        cc = av.CodecContext.create("libx264", "w")
-        cc.width, cc.height, cc.pix_fmt = width, height, "yuv420p"
-        cc.time_base = Fraction(1, max(1, round(fps)))
-        cc.framerate = Fraction(max(1, round(fps)), 1)
-        cc.thread_count = 1
-        cc.options = {"preset": "ultrafast", "tune": "zerolatency", "bf": "0", "g": str(gop),
-                      "x264-params": "repeat-headers=1:sliced-threads=0"}
-        self._av, self._cc, self._pts = av, cc, 0
-
-    def encode(self, image: np.ndarray) -> list[bytes]:
-        av = self._av
-        fmt = "gray" if image.ndim == 2 else "rgb24"
-        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format=fmt)
-        frame = frame.reformat(format="yuv420p")
-        frame.pts = self._pts
-        self._pts += 1
-        return [bytes(p) for p in self._cc.encode(frame)]
 
 
 class TelloEmulator:
@@ -165,13 +80,13 @@ class TelloEmulator:
         self.address = self.cmd_sock.getsockname()
         self.out_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.out_sock.bind((host, 0))
-        self.outbox = _Outbox(self.out_sock, self.faults)
-        self.replies = _Outbox(self.cmd_sock, LinkFaults(delay_ms=self.faults.delay_ms,
+        self.outbox = Outbox(self.out_sock, self.faults)
+        self.replies = Outbox(self.cmd_sock, LinkFaults(delay_ms=self.faults.delay_ms,
                                                           jitter_ms=self.faults.jitter_ms))
         self.client_host = client_host  # None: whoever sent `command`
         self.client: str | None = None
         self.sdk = self.stream = False
-        self._encoder: _Encoder | None = None
+        self._encoder: H264Encoder | None = None
         self._pending: list[tuple[str, tuple[str, int], float]] = []  # (wait-for, addr, deadline)
         self._nav: Navdata | None = None
         self._alt: Altimeter | None = None
@@ -332,7 +247,7 @@ class TelloEmulator:
             self._alt = m
         elif isinstance(m, Image) and self.stream and self.client is not None:
             if self._encoder is None:
-                self._encoder = _Encoder(m.width, m.height, self.fps)
+                self._encoder = H264Encoder(m.width, m.height, self.fps)
             t = time.monotonic_ns()
             for au in self._encoder.encode(m.data):
                 for d in packetize(au):
