@@ -509,3 +509,38 @@ def test_while_braking_the_pid_integral_holds():
     assert ctl.braking and ctl.pid._i[2] == before
     at(0.25, 0.1)  # released
     assert not ctl.braking and ctl.pid._i[2] > before
+
+
+def test_a_hardware_links_events_go_on_the_events_topic():
+    """Issue 15: what a backend's link reports (lost, landing on it, back) is published on
+    /events as ``drone_link`` (so the station shows it and the recording keeps it), each
+    once; a drone without a link (the simulator) publishes none."""
+    from monoexplore.mission.nodes import DRONE_LINK, DroneNode
+
+    class _LinkDrone:
+        clock = SimClock()
+
+        def __init__(self):
+            self.pending = [(1_000_000_000, "link_lost"), (4_000_000_000, "link_lost_landing")]
+
+        def send(self, cmd):
+            pass
+
+        def spin(self, duration_ns):
+            self.clock.advance_ns(duration_ns)
+            return []
+
+        def link_events(self):
+            out, self.pending = self.pending, []
+            return out
+
+    d = _LinkDrone()
+    bus = Bus(d.clock, mission_registry())
+    events: list[Event] = []
+    bus.subscribe("/events", events.append)
+    node = DroneNode(bus, d)
+    node.step(10_000_000)
+    node.step(10_000_000)
+    got = [(e.name, e.detail) for e in events if e.name == DRONE_LINK]
+    assert got == [(DRONE_LINK, {"what": "link_lost", "at_s": 1.0}),
+                   (DRONE_LINK, {"what": "link_lost_landing", "at_s": 4.0})]

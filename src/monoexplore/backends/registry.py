@@ -80,6 +80,13 @@ class DroneHandle:
         if callable(close):
             close()
 
+    def link_events(self) -> list[tuple[int, str]]:
+        """(issue 15) what a hardware link reported since the last call (``link_lost``,
+        ``link_lost_landing``, ``link_back``, ``takeoff_failed``...) as (clock ns, name);
+        the simulator has no link: always empty."""
+        drain = getattr(self.__target, "link_events", None)
+        return list(drain()) if callable(drain) else []
+
 
 @dataclass(frozen=True)
 class Backend:

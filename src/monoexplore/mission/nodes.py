@@ -64,6 +64,7 @@ BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking
 BLIND_TURN_END = "blind_turn_end"  # ... and ended: tracking regained, or the recovery starts
 LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look there again
 FAULT = "fault"  # (issue 14) an injected fault started or ended (faults.inject)
+DRONE_LINK = "drone_link"  # (issue 15) a hardware backend's link: lost, landing on it, back
 SPEED_BRAKE = "speed_brake"  # (issue 14) faster than brake_speed_mps: the firmware hover brakes
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
@@ -85,6 +86,8 @@ class DroneNode:
         self.injector = (FaultyDrone(drone, scheduled, self.faults.seed, fault_hooks)
                          if scheduled else None)
         self.bus, self.drone = bus, (self.injector or drone)
+        # (issue 15) a hardware link's own events (link lost, landing on it, back)
+        self._link_events = getattr(drone, "link_events", None)
         self.takeoff_ns: int | None = None
         self._reset_done = False
         bus.subscribe("/cmd_vel", self.drone.send)
@@ -116,6 +119,10 @@ class DroneNode:
         self._inject_reset()
         for m in self.drone.spin(duration_ns):
             self.bus.publish(_TOPIC[type(m)], m)
+        if callable(self._link_events):
+            for t_ns, what in self._link_events():
+                self.bus.publish("/events", event(self.bus, DRONE_LINK, {
+                    "what": what, "at_s": round(t_ns * 1e-9, 3)}))
         if self.injector is not None:
             for tr in self.injector.transitions():
                 self.bus.publish("/events", Event(Header(0, tr.stamp_ns, "base_link"), FAULT, {

@@ -87,6 +87,7 @@ class ArdroneDrone:
         self.last_nav_ns: int | None = None
         self.link_lost = False
         self.events: list[tuple[int, str]] = []
+        self._drained = 0
         self.counters = {"navdata": 0, "bad_navdata": 0, "old_navdata": 0, "frames": 0,
                          "frames_replaced": 0, "decode_errors": 0}
         self.decode_ms: deque[float] = deque(maxlen=1000)
@@ -156,6 +157,12 @@ class ArdroneDrone:
             raise ArdroneLinkError(f"no AR.Drone video at {self.host}:{cfg.ports.video}: "
                                    f"{exc}") from None
         self._video.settimeout(0.2)
+
+    def link_events(self) -> list[tuple[int, str]]:
+        """The link's events since the last call (the mission publishes them on /events)."""
+        n = len(self.events)  # appended by the link threads: read up to a fixed end
+        out, self._drained = self.events[self._drained:n], n
+        return out
 
     # --- the Drone protocol ------------------------------------------------------------------
 

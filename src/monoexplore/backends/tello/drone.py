@@ -80,8 +80,15 @@ class TelloDrone:
         self.link_lost = False
         self._blind_landing = False  # `land` sent without waiting for its reply
         self.events: list[tuple[int, str]] = []  # (clock ns, what): link loss, landings
+        self._drained = 0
         self._sender = threading.Thread(target=self._send_loop, name="tello-rc", daemon=True)
         self._sender.start()
+
+    def link_events(self) -> list[tuple[int, str]]:
+        """The link's events since the last call (the mission publishes them on /events)."""
+        n = len(self.events)  # appended by the link threads: read up to a fixed end
+        out, self._drained = self.events[self._drained:n], n
+        return out
 
     # --- the Drone protocol ------------------------------------------------------------------
 
