@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from _link import spin_for
 from monoexplore.backends import open_backend
 from monoexplore.backends.ardrone.drone import ArdroneConfig, ArdroneLinkError
 from monoexplore.backends.ardrone.protocol import ArdronePorts
@@ -50,17 +51,6 @@ def emulator():
     emu.close()
 
 
-def _spin(drone, seconds: float, truth=None) -> list:
-    out: list = []
-    t_end = time.monotonic() + (seconds if truth is None else 10 * seconds)
-    sim0 = None if truth is None else truth.time_s
-    while time.monotonic() < t_end:
-        out += drone.spin(50_000_000)
-        if truth is not None and truth.time_s - sim0 >= seconds:
-            break
-    return out
-
-
 def _until(drone, states, seconds: float = 20.0):
     t_end = time.monotonic() + seconds
     navs: list = []
@@ -80,21 +70,21 @@ def test_the_backend_flies_the_emulated_ardrone(emulator):
     drone, truth = backend.drone, emulator.truth
     try:
         assert backend.truth is None and backend.capabilities.navdata_rate_hz == 200.0
-        msgs = _spin(drone, 1.0, truth)
+        msgs = spin_for(drone, 1.0, truth)
         navs = [m for m in msgs if isinstance(m, Navdata)]
         assert len(navs) >= 150  # full mode: every 5 ms sample of the simulated drone
         assert len([m for m in msgs if isinstance(m, Altimeter)]) == len(navs)
         assert navs[-1].state is FlightState.LANDED and navs[-1].accel_mps2[2] > 9.0
-        imgs = [m for m in _spin(drone, 1.0) if isinstance(m, Image)]
+        imgs = [m for m in spin_for(drone, 1.0) if isinstance(m, Image)]
         assert imgs and imgs[-1].data.shape == (360, 640) and imgs[-1].data.std() > 5
         assert not emulator.demo and not emulator.ack  # configured and acknowledged
         drone.takeoff()
         navs = _until(drone, (FlightState.HOVERING, FlightState.FLYING))
         assert navs[-1].state in (FlightState.HOVERING, FlightState.FLYING)
-        _spin(drone, 1.0, truth)
+        spin_for(drone, 1.0, truth)
         x0 = float(truth.position[0])
         drone.send(CmdVel(0.4, 0.0, 0.0, 0.0))
-        msgs = _spin(drone, 1.5, truth)
+        msgs = spin_for(drone, 1.5, truth)
         assert max(m.vx_mps for m in msgs if isinstance(m, Navdata)) > 0.2
         assert float(truth.position[0]) - x0 > 0.2 and abs(truth.yaw) < 0.2
         drone.send(CmdVel())

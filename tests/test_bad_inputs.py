@@ -129,6 +129,15 @@ CASES = [
         str(d / "o")], "address already in use", _port_in_use, "o"),
     Bad("unknown drone backend", lambda d: ["explore", "--drone", "bebop", "--out",
         str(d / "o")], "unknown backend 'bebop'", None, "o"),
+    # --- emulators (issue 15): refused before the simulator starts ---
+    Bad("emulator ports not three numbers", lambda _d: ["emulate", "tello", "--ports",
+        "8889,8890"], "need three port numbers"),
+    Bad("emulator loss not a probability", lambda _d: ["emulate", "ardrone", "--loss", "1.5"],
+        "--loss must be a probability"),
+    Bad("emulator port out of range", lambda _d: ["emulate", "tello", "--ports",
+        "8889,8890,70000"], "tello port video must be 0..65535"),
+    Bad("emulator fps beyond the camera", lambda _d: ["emulate", "tello", "--fps", "100"],
+        "--fps must be in [1, 30]"),
     # --- output folders ---
     Bad("--out is a file", lambda d: ["explore", "--out", str(d / "f")], "is a file",
         _file("f", "x")),

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from _link import spin_for
 from monoexplore.backends import open_backend
 from monoexplore.backends.tello.client import TelloClient, TelloLinkError
 from monoexplore.backends.tello.drone import TelloConfig
@@ -53,19 +54,6 @@ def emulator():
     e.close()
 
 
-def _spin_for(drone, seconds: float, truth=None) -> list:
-    """Spin ``seconds`` of wall time, or (``truth``) until the emulated drone's own clock
-    has advanced ``seconds`` (a loaded machine runs the emulator slower than the wall)."""
-    out: list = []
-    t_end = time.monotonic() + (seconds if truth is None else 10 * seconds)
-    sim0 = None if truth is None else truth.time_s
-    while time.monotonic() < t_end:
-        out += drone.spin(50_000_000)
-        if truth is not None and truth.time_s - sim0 >= seconds:
-            break
-    return out
-
-
 def test_the_backend_flies_the_emulated_tello(emulator):
     """On the ground: state at ~10 Hz as Navdata + Altimeter, 960x720 frames, stamps before
     arrival. Take-off: HOVERING at ~1 m (the ToF). A forward command moves the true drone
@@ -76,7 +64,7 @@ def test_the_backend_flies_the_emulated_tello(emulator):
     drone, truth = backend.drone, emulator.emu.truth
     try:
         assert backend.truth is None and backend.capabilities.name == "tello"
-        msgs = _spin_for(drone, 2.0)
+        msgs = spin_for(drone, 2.0)
         navs = [m for m in msgs if isinstance(m, Navdata)]
         imgs = [m for m in msgs if isinstance(m, Image)]
         assert 12 <= len(navs) <= 24  # ~10 Hz for 2 s
@@ -96,11 +84,11 @@ def test_the_backend_flies_the_emulated_tello(emulator):
         assert 0.7 < navs[-1].altitude_m < 1.3
         x0 = float(truth.position[0])
         drone.send(CmdVel(0.4, 0.0, 0.0, 0.0))
-        msgs = _spin_for(drone, 1.5, truth)
+        msgs = spin_for(drone, 1.5, truth)
         assert max(m.vx_mps for m in msgs if isinstance(m, Navdata)) > 0.2
         assert abs(truth.yaw) < 0.2 and float(truth.position[0]) - x0 > 0.2
         drone.send(CmdVel())
-        _spin_for(drone, 1.0, truth)
+        spin_for(drone, 1.0, truth)
         drone.land()
         t_end = time.monotonic() + 20
         while time.monotonic() < t_end:

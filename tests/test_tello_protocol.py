@@ -175,3 +175,28 @@ def test_a_lost_end_of_frame_does_not_grow_the_buffer_without_bound():
     for _ in range(25):
         asm.feed(piece[:4] + b"\x33" * (VIDEO_MTU - 4))  # mid-frame pieces, no end
     assert asm.overflows >= 2
+
+
+def test_an_emulators_truth_log_is_a_tum_trajectory_and_a_summary(tmp_path):
+    """Scoring a run flown through the wire needs the emulator's truth: TUM lines (unix
+    time, x y z, a yaw quaternion) at its period, and PATH.json written once at close."""
+    import json
+    import time as _time
+
+    from monoexplore.emulate.link import TruthLog
+
+    class _Truth:
+        position = np.array([1.0, 2.0, 0.5])
+        yaw = math.pi / 2
+
+    log = TruthLog(tmp_path / "t.tum", _Truth(), lambda: {"collisions": 0}, period_s=0.05)
+    for k in range(10):  # 0.0 .. 0.09 s: two samples at a 0.05 s period
+        log.sample(k * 0.01)
+    log.close()
+    log.close()  # idempotent
+    lines = (tmp_path / "t.tum").read_text().splitlines()
+    assert lines[0].startswith("# timestamp") and len(lines) == 3
+    t, x, y, z, qx, qy, qz, qw = (float(v) for v in lines[1].split())
+    assert abs(t - _time.time()) < 60 and (x, y, z) == (1.0, 2.0, 0.5)
+    assert (qx, qy) == (0.0, 0.0) and (qz, qw) == pytest.approx((math.sqrt(0.5),) * 2, abs=1e-6)
+    assert json.loads((tmp_path / "t.json").read_text()) == {"collisions": 0}

@@ -432,37 +432,29 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("emulate", help="a drone's own protocol in front of the simulator, on "
                        "the wall clock (to test a hardware backend without the drone)")
     esub = s.add_subparsers(dest="emulated", required=True, metavar="DRONE")
+    def emulator_args(e: argparse.ArgumentParser, ports: str, metavar: str, what: str) -> None:
+        e.add_argument("--room", default="airlab", help=room_help)
+        e.add_argument("--seed", type=_nonnegative_int, default=1)
+        e.add_argument("--host", default="127.0.0.1", help="address to listen on")
+        e.add_argument("--ports", default=ports, metavar=metavar, help=what)
+        e.add_argument("--loss", type=float, default=0.0, help="datagram loss probability")
+        e.add_argument("--delay-ms", type=float, default=0.0)
+        e.add_argument("--jitter-ms", type=float, default=0.0)
+        e.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
+        e.add_argument("--truth", default=None, metavar="FILE",
+                       help="write the emulated drone's true trajectory (TUM) and FILE.json")
+        e.add_argument("--seconds", type=_positive_float, default=None,
+                       help="stop after S seconds (default: until Ctrl-C)")
+
     e = esub.add_parser("tello", help="the Tello SDK 2.0 (UDP commands, state, H.264 video)")
-    e.add_argument("--room", default="airlab", help=room_help)
-    e.add_argument("--seed", type=_nonnegative_int, default=1)
-    e.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    e.add_argument("--ports", default="8889,8890,11111", metavar="CMD,STATE,VIDEO",
-                   help="command port (here), state and video ports (the client's)")
+    emulator_args(e, "8889,8890,11111", "CMD,STATE,VIDEO",
+                  "command port (here), state and video ports (the client's)")
     e.add_argument("--fps", type=_positive_float, default=30.0)
-    e.add_argument("--loss", type=float, default=0.0, help="datagram loss probability")
-    e.add_argument("--delay-ms", type=float, default=0.0)
-    e.add_argument("--jitter-ms", type=float, default=0.0)
-    e.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
-    e.add_argument("--truth", default=None, metavar="FILE",
-                   help="write the emulated drone's true trajectory (TUM) and FILE.json")
-    e.add_argument("--seconds", type=_positive_float, default=None,
-                   help="stop after S seconds (default: until Ctrl-C)")
     e.set_defaults(func=cmd_emulate_tello)
 
     e = esub.add_parser("ardrone", help="the AR.Drone 2.0 (AT commands, navdata, PaVE video)")
-    e.add_argument("--room", default="airlab", help=room_help)
-    e.add_argument("--seed", type=_nonnegative_int, default=1)
-    e.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    e.add_argument("--ports", default="5554,5555,5556", metavar="NAVDATA,VIDEO,AT",
-                   help="navdata (UDP), video (TCP), AT commands (UDP)")
-    e.add_argument("--loss", type=float, default=0.0, help="navdata datagram loss probability")
-    e.add_argument("--delay-ms", type=float, default=0.0)
-    e.add_argument("--jitter-ms", type=float, default=0.0)
-    e.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
-    e.add_argument("--truth", default=None, metavar="FILE",
-                   help="write the emulated drone's true trajectory (TUM) and FILE.json")
-    e.add_argument("--seconds", type=_positive_float, default=None,
-                   help="stop after S seconds (default: until Ctrl-C)")
+    emulator_args(e, "5554,5555,5556", "NAVDATA,VIDEO,AT",
+                  "navdata (UDP), video (TCP), AT commands (UDP); faults act on navdata")
     e.set_defaults(func=cmd_emulate_ardrone)
 
     s = sub.add_parser("drone", help="a drone backend on the ground: connect and measure")
@@ -598,6 +590,17 @@ def _tello_ports(text: str):
     return TelloPorts(cmd, state, video)
 
 
+def _serve(emu, seconds: float | None) -> int:
+    """Run an emulator until ``seconds`` or Ctrl-C/SIGTERM; print its summary either way."""
+    try:
+        emu.run(seconds)
+    finally:
+        summary = emu.summary()
+        emu.close()
+        print(json.dumps(summary), flush=True)
+    return 0
+
+
 def _ardrone_ports(text: str):
     from monoexplore.backends.ardrone.protocol import ArdronePorts
     from monoexplore.errors import ConfigError
@@ -622,13 +625,7 @@ def cmd_emulate_ardrone(args: argparse.Namespace) -> int:
     p = emu.ports
     print(f"ardrone emulator on {args.host} (room {args.room}, seed {args.seed}): navdata "
           f"udp:{p.navdata}, video tcp:{p.video}, AT udp:{p.at}; Ctrl-C stops", flush=True)
-    try:
-        emu.run(args.seconds)
-    finally:
-        summary = emu.summary()
-        emu.close()
-        print(json.dumps(summary), flush=True)
-    return 0
+    return _serve(emu, args.seconds)
 
 
 def cmd_emulate_tello(args: argparse.Namespace) -> int:
@@ -644,13 +641,7 @@ def cmd_emulate_tello(args: argparse.Namespace) -> int:
     print(f"tello emulator on {host}:{port} (room {args.room}, seed {args.seed}); "
           f"state -> :{emu.ports.state}, video -> :{emu.ports.video}; Ctrl-C stops",
           flush=True)
-    try:
-        emu.run(args.seconds)
-    finally:
-        summary = emu.summary()
-        emu.close()
-        print(json.dumps(summary), flush=True)
-    return 0
+    return _serve(emu, args.seconds)
 
 
 def cmd_drone_check(args: argparse.Namespace) -> int:

@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import logging
-import math
 import socket
 import time
 from pathlib import Path
@@ -44,7 +42,14 @@ from monoexplore.backends.ardrone.protocol import (
     parse_at,
 )
 from monoexplore.backends.tello.protocol import nal_type, nal_units
-from monoexplore.emulate.link import H264Encoder, LinkFaults, Outbox
+from monoexplore.emulate.link import (
+    H264Encoder,
+    LinkFaults,
+    Outbox,
+    TruthLog,
+    WallClockLoop,
+    truth_summary,
+)
 from monoexplore.errors import ConfigError
 from monoexplore.messages import CmdVel, FlightState, Image, Navdata
 
@@ -55,7 +60,7 @@ WATCHDOG_LAND_S = 2.0  # general:com_watchdog
 DEMO_PERIOD_S = 1.0 / 15.0
 
 
-class ArdroneEmulator:
+class ArdroneEmulator(WallClockLoop):
     """The simulator in ``room`` flying on the wall clock behind the AR.Drone protocol."""
 
     def __init__(self, room: Any, seed: int = 1, host: str = "127.0.0.1",
@@ -106,40 +111,13 @@ class ArdroneEmulator:
         self._t0 = 0.0
         self.counters = {"at": 0, "at_dropped": 0, "at_errors": 0, "navdata": 0, "frames": 0,
                          "watchdog_landings": 0, "video_bytes_dropped": 0}
-        self._truth_path, self._truth_file = truth_log, None
-        if truth_log is not None:
-            truth_log.parent.mkdir(parents=True, exist_ok=True)
-            self._truth_file = truth_log.open("w", encoding="utf-8")
-            self._truth_file.write("# timestamp tx ty tz qx qy qz qw  (TUM; unix time)\n")
-        self._next_truth_s = 0.0
+        self.truth_log = TruthLog(truth_log, self.truth, self.summary)
 
-    def run(self, seconds: float | None = None, stop: Any = None) -> None:
-        self._t0 = time.monotonic()
-        sim_ns = 0
-        try:
-            while True:
-                now = time.monotonic() - self._t0
-                if (seconds is not None and now >= seconds) or (stop is not None
-                                                               and stop.is_set()):
-                    break
-                self._receive(now)
-                step = min(int(now * 1e9) - sim_ns, 20_000_000)
-                if step > 0:
-                    for m in self.sim.spin(step):
-                        self._on_sensor(m, now)
-                    sim_ns += step
-                self._watchdog(now)
-                self._write_video()
-                self.outbox.flush(time.monotonic_ns())
-                if self._truth_file is not None and now >= self._next_truth_s:
-                    self._next_truth_s = now + 0.05
-                    p, y = self.truth.position, self.truth.yaw
-                    self._truth_file.write(f"{time.time():.4f} {p[0]:.4f} {p[1]:.4f} "
-                                           f"{p[2]:.4f} 0 0 {math.sin(y / 2):.6f} "
-                                           f"{math.cos(y / 2):.6f}\n")
-                time.sleep(0.002)
-        finally:
-            self._finish()
+    def _after_step(self, now: float) -> None:
+        self._watchdog(now)
+        self._write_video()
+        self.outbox.flush(time.monotonic_ns())
+        self.truth_log.sample(now)
 
     # --- inputs --------------------------------------------------------------------------------
 
@@ -290,19 +268,10 @@ class ArdroneEmulator:
             self._last_at_s = now
 
     def summary(self) -> dict[str, object]:
-        tr = self.truth
-        return {"collisions": tr.collisions, "min_clearance_m": tr.min_clearance_m,
-                "flight_time_s": round(tr.flight_time_s, 2),
-                "path_length_m": round(tr.path_length_m, 2),
-                "navdata_lost": self.outbox.lost, **self.counters}
+        return {**truth_summary(self.truth), "navdata_lost": self.outbox.lost, **self.counters}
 
     def _finish(self) -> None:
-        if self._truth_file is not None:
-            self._truth_file.close()
-            self._truth_file = None
-            assert self._truth_path is not None
-            self._truth_path.with_suffix(".json").write_text(
-                json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        self.truth_log.close()
 
     def close(self) -> None:
         self._finish()

@@ -4,12 +4,17 @@ encoder (libx264 through PyAV)."""
 from __future__ import annotations
 
 import heapq
+import json
 import logging
 import math
 import random
 import socket
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -96,3 +101,91 @@ class H264Encoder:
         frame.pts = self._pts
         self._pts += 1
         return [bytes(p) for p in self._cc.encode(frame)]
+
+
+class TruthLog:
+    """An emulator's own ground truth, for scoring a run flown through the wire: the true
+    body pose every ``period_s`` as a TUM trajectory (unix time, room frame; a yaw-only
+    quaternion: a 2-D score needs no more), and at :meth:`close` ``PATH.json`` with
+    ``summary()`` (collisions, clearance, counters). ``path`` None: nothing is written."""
+
+    def __init__(self, path: Path | None, truth: Any, summary: Callable[[], dict],
+                 period_s: float = 0.05) -> None:
+        self.path, self.truth, self.summary, self.period_s = path, truth, summary, period_s
+        self._file = None
+        self._next_s = 0.0
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = path.open("w", encoding="utf-8")
+            self._file.write("# timestamp tx ty tz qx qy qz qw  (TUM; unix time, the emulated "
+                             "drone's body in the room frame)\n")
+
+    def sample(self, now_s: float) -> None:
+        if self._file is None or now_s < self._next_s:
+            return
+        self._next_s = now_s + self.period_s
+        p, yaw = self.truth.position, self.truth.yaw
+        self._file.write(f"{time.time():.4f} {p[0]:.4f} {p[1]:.4f} {p[2]:.4f} 0 0 "
+                         f"{math.sin(yaw / 2):.6f} {math.cos(yaw / 2):.6f}\n")
+
+    def close(self) -> None:
+        """Idempotent: the trajectory closed, the summary written once."""
+        if self._file is None:
+            return
+        self._file.close()
+        self._file = None
+        assert self.path is not None
+        self.path.with_suffix(".json").write_text(json.dumps(self.summary(), indent=2) + "\n",
+                                                  encoding="utf-8")
+
+
+def truth_summary(truth: Any) -> dict[str, object]:
+    """The emulated flight's safety figures, from the simulator's truth."""
+    return {"collisions": truth.collisions, "min_clearance_m": truth.min_clearance_m,
+            "flight_time_s": round(truth.flight_time_s, 2),
+            "path_length_m": round(truth.path_length_m, 2)}
+
+
+class WallClockLoop:
+    """The emulators' loop: read the link, advance the simulator by the wall time elapsed (in
+    steps of at most 20 ms, so that the link is read between them; a slow frame is caught
+    up over several steps), then the subclass's outputs. Subclasses set ``sim`` and define
+    ``_receive(now_s)``, ``_on_sensor(message, now_s)``, ``_after_step(now_s)`` and
+    ``_finish()``."""
+
+    sim: Any
+    _t0: float = 0.0
+
+    def run(self, seconds: float | None = None, stop: Any = None) -> None:
+        """Serve until ``seconds`` of wall time have passed, or ``stop`` (an Event) is set,
+        or Ctrl-C; ``_finish`` runs in every case."""
+        self._t0 = time.monotonic()
+        sim_ns = 0
+        try:
+            while True:
+                now = time.monotonic() - self._t0
+                if (seconds is not None and now >= seconds) or (
+                        stop is not None and stop.is_set()):
+                    break
+                self._receive(now)
+                step = min(int(now * 1e9) - sim_ns, 20_000_000)
+                if step > 0:
+                    for m in self.sim.spin(step):
+                        self._on_sensor(m, now)
+                    sim_ns += step
+                self._after_step(now)
+                time.sleep(0.002)
+        finally:
+            self._finish()
+
+    def _receive(self, now_s: float) -> None:
+        raise NotImplementedError
+
+    def _on_sensor(self, m: object, now_s: float) -> None:
+        raise NotImplementedError
+
+    def _after_step(self, now_s: float) -> None:
+        raise NotImplementedError
+
+    def _finish(self) -> None:
+        raise NotImplementedError

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import logging
 import math
 import socket
@@ -34,7 +33,14 @@ from monoexplore.backends.tello.protocol import (
     parse_rc,
     state_from_navdata,
 )
-from monoexplore.emulate.link import H264Encoder, LinkFaults, Outbox
+from monoexplore.emulate.link import (
+    H264Encoder,
+    LinkFaults,
+    Outbox,
+    TruthLog,
+    WallClockLoop,
+    truth_summary,
+)
 from monoexplore.errors import ConfigError
 from monoexplore.geometry.camera import CameraModel, tello_camera
 from monoexplore.messages import Altimeter, CmdVel, FlightState, Image, Navdata
@@ -45,7 +51,7 @@ AUTO_LAND_S = 15.0  # the Tello lands after this long without any command
 STATE_PERIOD_S = 0.1  # ~10 Hz
 
 
-class TelloEmulator:
+class TelloEmulator(WallClockLoop):
     """The simulator in ``room`` flying on the wall clock behind the Tello protocol."""
 
     def __init__(self, room: Any, seed: int = 1, host: str = "127.0.0.1",
@@ -91,51 +97,15 @@ class TelloEmulator:
         self._nav: Navdata | None = None
         self._alt: Altimeter | None = None
         self._last_cmd_s = 0.0
-        self._t0: float | None = None
+        self._t0 = 0.0
         self._next_state_s = 0.0
         self._motor_s = 0.0
         self._start_z = float(self.truth.position[2])
         self.counters = {"commands": 0, "rc": 0, "frames": 0, "video_datagrams": 0,
                          "states": 0, "auto_landings": 0, "errors": 0}
-        self._truth_path = truth_log
-        self._truth_file = None
-        if truth_log is not None:
-            truth_log.parent.mkdir(parents=True, exist_ok=True)
-            self._truth_file = truth_log.open("w", encoding="utf-8")
-            self._truth_file.write("# timestamp tx ty tz qx qy qz qw  (TUM; unix time, the "
-                                   "emulated drone's body in the room frame)\n")
-        self._next_truth_s = 0.0
+        self.truth_log = TruthLog(truth_log, self.truth, self.summary)
 
     # --- the loop ----------------------------------------------------------------------------
-
-    def run(self, seconds: float | None = None, stop: Any = None) -> None:
-        """Serve until ``seconds`` of wall time have passed (None: until ``stop`` is set or
-        Ctrl-C). The simulator advances by the wall time elapsed at each step."""
-        self._t0 = time.monotonic()
-        self._last_cmd_s = 0.0
-        sim_ns = 0
-        try:
-            while True:
-                now = time.monotonic() - self._t0
-                if seconds is not None and now >= seconds:
-                    break
-                if stop is not None and stop.is_set():
-                    break
-                self._receive(now)
-                target_ns = int(now * 1e9)
-                # small steps: commands are read between them (a frame's render is the
-                # longest wait); catching up after a slow frame takes several steps
-                step = min(target_ns - sim_ns, 20_000_000)
-                if step > 0:
-                    for m in self.sim.spin(step):
-                        self._on_sensor(m, now)
-                    sim_ns += step
-                self._update(now)
-                self.outbox.flush(time.monotonic_ns())
-                self.replies.flush(time.monotonic_ns())
-                time.sleep(0.002)
-        finally:
-            self._finish()
 
     def _receive(self, now: float) -> None:
         while True:
@@ -255,7 +225,7 @@ class TelloEmulator:
                     self.counters["video_datagrams"] += 1
             self.counters["frames"] += 1
 
-    def _update(self, now: float) -> None:
+    def _after_step(self, now: float) -> None:
         fs = self.truth.flight_state
         if fs in (FlightState.FLYING, FlightState.HOVERING):
             self._motor_s = now  # roughly: motors on since take-off
@@ -285,34 +255,16 @@ class TelloEmulator:
             self.outbox.put(format_state(st), (self.client, self.ports.state),
                             time.monotonic_ns())
             self.counters["states"] += 1
-        if self._truth_file is not None and now >= self._next_truth_s:
-            self._next_truth_s = now + 0.05
-            self._write_truth()
-
-    def _write_truth(self) -> None:
-        tr = self.truth
-        p = tr.position
-        half = 0.5 * tr.yaw
-        # the yaw-only quaternion is enough for a 2-D score; roll/pitch are small
-        qw, qz = math.cos(half), math.sin(half)
-        assert self._truth_file is not None
-        self._truth_file.write(f"{time.time():.4f} {p[0]:.4f} {p[1]:.4f} {p[2]:.4f} "
-                               f"0 0 {qz:.6f} {qw:.6f}\n")
+        self.truth_log.sample(now)
+        self.outbox.flush(time.monotonic_ns())
+        self.replies.flush(time.monotonic_ns())
 
     def summary(self) -> dict[str, object]:
-        tr = self.truth
-        return {"collisions": tr.collisions, "min_clearance_m": tr.min_clearance_m,
-                "flight_time_s": round(tr.flight_time_s, 2),
-                "path_length_m": round(tr.path_length_m, 2),
-                "video_datagrams_lost": self.outbox.lost, **self.counters}
+        return {**truth_summary(self.truth), "video_datagrams_lost": self.outbox.lost,
+                **self.counters}
 
     def _finish(self) -> None:
-        if self._truth_file is not None:
-            self._truth_file.close()
-            self._truth_file = None
-            assert self._truth_path is not None
-            self._truth_path.with_suffix(".json").write_text(
-                json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        self.truth_log.close()
 
     def close(self) -> None:
         self._finish()

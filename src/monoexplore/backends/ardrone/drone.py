@@ -36,7 +36,7 @@ from monoexplore.backends.ardrone.protocol import (
     navdata_from_packet,
     parse_navdata,
 )
-from monoexplore.clock import WallClock
+from monoexplore.backends.wallclock import WallClockDrone
 from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError, MonoexploreError
 from monoexplore.geometry.camera import CameraModel, ardrone_front_camera
@@ -65,16 +65,15 @@ class ArdroneConfig:
                               f"{self.at_period_s}")
 
 
-class ArdroneDrone:
+class ArdroneDrone(WallClockDrone):
     """An AR.Drone 2.0 at ``host`` (the real one is 192.168.1.1)."""
 
     def __init__(self, host: str = "192.168.1.1", config: ArdroneConfig | None = None,
                  camera: CameraModel | None = None) -> None:
         self.config = config or ArdroneConfig()
         self.host = host
-        self._clock = WallClock()
         # the simulated AR.Drone's calibration; a real unit's comes from `calibrate`
-        self._camera = camera or ardrone_front_camera()
+        super().__init__(camera or ardrone_front_camera())
         self._lock = threading.Lock()
         self._seq = 0
         self._cmd = CmdVel()
@@ -158,21 +157,7 @@ class ArdroneDrone:
                                    f"{exc}") from None
         self._video.settimeout(0.2)
 
-    def link_events(self) -> list[tuple[int, str]]:
-        """The link's events since the last call (the mission publishes them on /events)."""
-        n = len(self.events)  # appended by the link threads: read up to a fixed end
-        out, self._drained = self.events[self._drained:n], n
-        return out
-
     # --- the Drone protocol ------------------------------------------------------------------
-
-    @property
-    def clock(self) -> WallClock:
-        return self._clock
-
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
 
     def takeoff(self) -> None:
         with self._lock:
@@ -190,12 +175,6 @@ class ArdroneDrone:
     def send(self, cmd: CmdVel) -> None:
         with self._lock:
             self._cmd = cmd
-
-    def spin(self, duration_ns: int) -> list[SensorMessage]:
-        if duration_ns < 0:
-            raise ConfigError(f"spin() duration must be >= 0 ns, got {duration_ns}")
-        time.sleep(duration_ns * 1e-9)
-        return self.poll()
 
     def poll(self) -> list[SensorMessage]:
         offset = time.monotonic_ns() - self._clock.now_ns()
@@ -304,12 +283,12 @@ class ArdroneDrone:
             if silent > cfg.hover_after_s:
                 if not self.link_lost:
                     self.link_lost = True
-                    self.events.append((self._clock.now_ns(), "link_lost"))
+                    self._event("link_lost")
                     log.warning("ardrone: no navdata for %.1f s: hovering", silent)
                 cmd = CmdVel()
             elif self.link_lost:
                 self.link_lost = False
-                self.events.append((self._clock.now_ns(), "link_back"))
+                self._event("link_back")
             self._send_at(at_ref(self._next(), takeoff, emergency), at_pcmd(self._next(), cmd),
                           at("COMWDG", self._next()))
 

@@ -29,7 +29,7 @@ from monoexplore.backends.tello.protocol import (
     navdata_from_state,
     rc_from_cmd,
 )
-from monoexplore.clock import WallClock
+from monoexplore.backends.wallclock import WallClockDrone
 from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError
 from monoexplore.geometry.camera import CameraModel, tello_camera
@@ -57,14 +57,13 @@ class TelloConfig:
             raise ConfigError("tello: need 0 < hover_after_s < land_after_s")
 
 
-class TelloDrone:
+class TelloDrone(WallClockDrone):
     """A Tello at ``host`` (the real one is 192.168.10.1; an emulator anywhere)."""
 
     def __init__(self, host: str = "192.168.10.1", config: TelloConfig | None = None,
                  camera: CameraModel | None = None, bind_host: str = "") -> None:
         self.config = cfg = config or TelloConfig()
-        self._clock = WallClock()
-        self._camera = camera or tello_camera()
+        super().__init__(camera or tello_camera())
         self.client = TelloClient(host, cfg.ports, bind_host=bind_host)
         try:
             self._connect(cfg.connect_timeout_s)
@@ -79,26 +78,10 @@ class TelloDrone:
         self._stop = threading.Event()
         self.link_lost = False
         self._blind_landing = False  # `land` sent without waiting for its reply
-        self.events: list[tuple[int, str]] = []  # (clock ns, what): link loss, landings
-        self._drained = 0
         self._sender = threading.Thread(target=self._send_loop, name="tello-rc", daemon=True)
         self._sender.start()
 
-    def link_events(self) -> list[tuple[int, str]]:
-        """The link's events since the last call (the mission publishes them on /events)."""
-        n = len(self.events)  # appended by the link threads: read up to a fixed end
-        out, self._drained = self.events[self._drained:n], n
-        return out
-
     # --- the Drone protocol ------------------------------------------------------------------
-
-    @property
-    def clock(self) -> WallClock:
-        return self._clock
-
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
 
     def takeoff(self) -> None:
         with self._lock:
@@ -124,12 +107,6 @@ class TelloDrone:
     def send(self, cmd: CmdVel) -> None:
         with self._lock:
             self._sticks = rc_from_cmd(cmd, self.config.rc_scale)
-
-    def spin(self, duration_ns: int) -> list[SensorMessage]:
-        if duration_ns < 0:
-            raise ConfigError(f"spin() duration must be >= 0 ns, got {duration_ns}")
-        time.sleep(duration_ns * 1e-9)
-        return self.poll()
 
     def poll(self) -> list[SensorMessage]:
         """What arrived since the last call, in arrival order."""
@@ -205,7 +182,7 @@ class TelloDrone:
                 self.client.command_ok(text, timeout_s)
             except TelloLinkError as exc:
                 log.warning("tello %s failed: %s", text, exc)
-                self.events.append((self._clock.now_ns(), f"{text}_failed"))
+                self._event(f"{text}_failed")
                 if fail_state is not None:
                     with self._lock:
                         self._state = fail_state
@@ -230,20 +207,20 @@ class TelloDrone:
             if silent_s > cfg.hover_after_s:
                 if not self.link_lost:
                     self.link_lost = True
-                    self.events.append((self._clock.now_ns(), "link_lost"))
+                    self._event("link_lost")
                     log.warning("tello: no state for %.1f s: hovering", silent_s)
                 sticks = (0, 0, 0, 0)
                 if airborne and silent_s > cfg.land_after_s and time.monotonic() > next_land:
                     next_land = time.monotonic() + 1.0
                     log.warning("tello: link lost for %.1f s: landing", silent_s)
-                    self.events.append((self._clock.now_ns(), "link_lost_landing"))
+                    self._event("link_lost_landing")
                     self.client.send_nowait("land")
                     with self._lock:
                         self._state = FlightState.LANDING
                         self._blind_landing = True
             elif self.link_lost:
                 self.link_lost = False
-                self.events.append((self._clock.now_ns(), "link_back"))
+                self._event("link_back")
             self.client.rc(sticks)
 
 

@@ -1,0 +1,49 @@
+"""What every hardware backend shares: the wall clock, the camera, ``spin`` as "wait, then
+take what arrived", and the link's event log that the mission publishes."""
+
+from __future__ import annotations
+
+import time
+
+from monoexplore.clock import WallClock
+from monoexplore.drone.interface import SensorMessage
+from monoexplore.errors import ConfigError
+from monoexplore.geometry.camera import CameraModel
+
+
+class WallClockDrone:
+    """Base of a hardware ``Drone``: subclasses implement ``poll()`` (the messages that
+    arrived since the last call, in arrival order) and append ``(clock ns, name)`` to
+    ``events`` from their link threads."""
+
+    def __init__(self, camera: CameraModel) -> None:
+        self._clock = WallClock()
+        self._camera = camera
+        self.events: list[tuple[int, str]] = []  # (clock ns, what): link loss, landings
+        self._drained = 0
+
+    @property
+    def clock(self) -> WallClock:
+        return self._clock
+
+    @property
+    def camera(self) -> CameraModel:
+        return self._camera
+
+    def spin(self, duration_ns: int) -> list[SensorMessage]:
+        if duration_ns < 0:
+            raise ConfigError(f"spin() duration must be >= 0 ns, got {duration_ns}")
+        time.sleep(duration_ns * 1e-9)
+        return self.poll()
+
+    def poll(self) -> list[SensorMessage]:
+        raise NotImplementedError
+
+    def link_events(self) -> list[tuple[int, str]]:
+        """The link's events since the last call (the mission publishes them on /events)."""
+        n = len(self.events)  # appended by the link threads: read up to a fixed end
+        out, self._drained = self.events[self._drained:n], n
+        return out
+
+    def _event(self, what: str) -> None:
+        self.events.append((self._clock.now_ns(), what))
