@@ -101,3 +101,50 @@ def test_bench_control_refuses_a_bad_config_file(tmp_path, capsys) -> None:
     assert main(["bench", "control", "--config", str(f)]) == 2
     err = capsys.readouterr().err
     assert "control.pid.kp_nope" in err and "Traceback" not in err
+
+
+def test_explore_flies_the_gains_of_its_config_file(tmp_path, monkeypatch, capsys) -> None:
+    """Issue 12: ``explore --config FILE`` honours a changed gain: the PID that would fly the
+    mission is built from the file (and without one, from the defaults). The mission is
+    stopped right after it is built; the backend (its render worker) is freed."""
+    import monoexplore.mission.runner as runner
+    from monoexplore.errors import MonoexploreError
+
+    seen = []
+    original = runner.Mission.__init__
+
+    def built_then_stop(self, *a, **kw):
+        original(self, *a, **kw)
+        seen.append(self.control.pid.gains.kp_rp)
+        raise MonoexploreError("stopped by the test after the mission was built")
+
+    monkeypatch.setattr(runner.Mission, "__init__", built_then_stop)
+    f = tmp_path / "gains.yaml"
+    f.write_text("control:\n  pid:\n    kp_rp: 0.77\n")
+    assert main(["explore", "--config", str(f), "--out", str(tmp_path / "a"), "--quiet"]) == 2
+    assert main(["explore", "--out", str(tmp_path / "b"), "--quiet"]) == 2
+    assert seen == [0.77, 0.5]  # the file's gain, then the thesis's default
+    assert "stopped by the test" in capsys.readouterr().err
+
+
+def test_explore_flags_override_the_config_file_only_when_given(tmp_path, monkeypatch) -> None:
+    """Issue 12: ``explore --config RUN/config.yaml`` re-runs that run: its strategy and its
+    faults fly unless ``--strategy`` / ``--blackout-at`` are given (then the blackout is
+    added to the file's faults, not put in their place)."""
+    import monoexplore.mission.runner as runner
+
+    seen = []
+
+    def capture(room, seed, out, strategy="dynamic", config=None, **kw):
+        seen.append((strategy, config.faults))
+        raise KeyboardInterrupt  # nothing flies
+
+    monkeypatch.setattr(runner, "explore", capture)
+    f = tmp_path / "run.yaml"
+    f.write_text("explore:\n  strategy: nearest_frontier\nfaults:\n  slam_reset_s: 25.0\n")
+    main(["explore", "--config", str(f), "--out", str(tmp_path / "a")])
+    main(["explore", "--config", str(f), "--strategy", "dynamic", "--blackout-at", "30",
+          "--out", str(tmp_path / "b")])
+    (s1, f1), (s2, f2) = seen
+    assert s1 == "nearest_frontier" and f1.slam_reset_s == 25.0 and f1.blackout_start_s is None
+    assert s2 == "dynamic" and f2.slam_reset_s == 25.0 and f2.blackout_start_s == 30.0

@@ -550,3 +550,41 @@ def test_twenty_churning_viewers_and_a_stalled_one_never_slow_the_loop_or_comman
         stalled.close()
     finally:
         app.stop(land=False)
+
+
+def test_the_station_prints_its_tokened_url_at_once_when_stdout_is_not_a_terminal(tmp_path):
+    """Issue 12's new-user defect: `monoexplore station > station.log` must show the tokened
+    URL while the station runs (someone who starts it from a script reads it from the file),
+    not when it exits. Stdout here is a pipe; the line must arrive before the station stops."""
+    import os
+    import select
+    import subprocess
+    import sys
+
+    from monoexplore.bus import McapRecorder
+    from monoexplore.messages import PoseStamped
+    from monoexplore.station.topics import RecordingView
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    rec = McapRecorder(tmp_path / "run.mcap", RecordingView(bus))  # type: ignore[arg-type]
+    rec.start()
+    for k in range(3):
+        clock.set_ns(k * 100 * MS)
+        bus.publish("/ekf/pose", PoseStamped(Header(k, k * 100 * MS, "map"), (0.0, 0.0, 1.0),
+                                             (0.0, 0.0, 0.0, 1.0)))
+    rec.close()
+    proc = subprocess.Popen([sys.executable, "-m", "monoexplore.cli", "station", "--port", "0",
+                             "--replay", str(tmp_path / "run.mcap")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env={  # buffered, as for a user
+                                k: v for k, v in os.environ.items()
+                                if k != "PYTHONUNBUFFERED"})
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 30.0)
+        assert ready, "no line on stdout within 30 s"
+        line = proc.stdout.readline().decode()
+        assert proc.poll() is None  # still serving
+        assert "open http://127.0.0.1:" in line and "?token=" in line
+    finally:
+        proc.terminate()
+        proc.wait(20)

@@ -161,16 +161,19 @@ def cmd_explore(args: argparse.Namespace) -> int:
     import dataclasses
 
     from monoexplore.backends import parse_drone_spec
-    from monoexplore.mission.config import FaultConfig, load_mission_config
+    from monoexplore.mission.config import load_mission_config
     from monoexplore.mission.runner import explore
 
     cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
     parse_drone_spec(args.drone)  # an unknown backend: one line, nothing started
-    out = args.out or f"runs/{args.room}-{args.strategy}-{args.seed}"
+    # a flag overrides the file only when given: `--config RUN/config.yaml` re-runs a run
+    strategy = args.strategy or cfg.explore.strategy.value
+    out = args.out or f"runs/{args.room}-{strategy}-{args.seed}"
     _out_dir(out, args.force)
-    if args.blackout_at is not None:
-        cfg = dataclasses.replace(cfg, faults=FaultConfig(args.blackout_at, args.blackout_s))
-    report = explore(args.room, args.seed, out, strategy=args.strategy,
+    if args.blackout_at is not None:  # added to the file's faults, not instead of them
+        cfg = dataclasses.replace(cfg, faults=dataclasses.replace(
+            cfg.faults, blackout_start_s=args.blackout_at, blackout_duration_s=args.blackout_s))
+    report = explore(args.room, args.seed, out, strategy=strategy,
                      max_flight_time_s=args.max_flight_time, progress=not args.quiet,
                      config=cfg, drone=args.drone, started_s=_STARTED_S)
     d = report.to_dict()
@@ -379,7 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--room", default="airlab", help=room_help)
     s.add_argument("--seed", type=_nonnegative_int, default=1)
     s.add_argument("--out", default=None, help="run folder (default runs/ROOM-STRATEGY-SEED)")
-    s.add_argument("--strategy", default="dynamic", choices=strategies)
+    s.add_argument("--strategy", default=None, choices=strategies,
+                   help="exploration strategy (default: the config's explore.strategy, "
+                   "dynamic)")
     s.add_argument("--max-flight-time", type=float, default=None, metavar="T",
                    help="land after T seconds of flight")
     s.add_argument("--blackout-at", type=float, default=None, metavar="S",

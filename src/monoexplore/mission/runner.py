@@ -268,8 +268,12 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
         backend.close()
         raise ConfigError(f"--drone {drone}: explore scores a run against the simulator's "
                           "ground truth; fly hardware from the station")
-    mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks,
-                      capabilities=backend.capabilities)
+    try:
+        mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks,
+                          capabilities=backend.capabilities)
+    except BaseException:  # nothing flew: free the backend (its render worker) and say why
+        backend.close()
+        raise
     truth = TruthLog(backend.truth)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None
