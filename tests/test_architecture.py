@@ -109,12 +109,12 @@ SIMULATOR_NAMES = {"make_sim_drone", "SimDrone", "SimConfig", "MujocoRenderer",
 
 
 def test_make_sim_drone_is_named_only_by_the_backend_registry() -> None:
-    """Issue 12: outside the simulator package itself (its definition, and the scripted EuRoC
-    recorder that flies on ground truth by design), ``make_sim_drone`` is named only by the
-    backend registry."""
+    """Issue 12: ``make_sim_drone`` is named by its definition and by the backend registry,
+    nowhere else (the scripted EuRoC recorder and the emulators open the simulator through
+    the registry too)."""
     users = sorted(str(p.relative_to(SRC)) for p in SRC.rglob("*.py")
-                   if "make_sim_drone" in p.read_text() and p.parent.name != "sim")
-    assert users == ["backends/registry.py"], users
+                   if "make_sim_drone" in p.read_text())
+    assert users == ["backends/registry.py", "sim/drone.py"], users
 
 
 @pytest.mark.parametrize("pkg", ("mission", "station"))

@@ -22,7 +22,7 @@ from monoexplore.dataset import EurocWriter
 from monoexplore.errors import DatasetError, MonoexploreError
 from monoexplore.geometry.transforms import R_BODY_CAM, make_T, rpy_to_quat
 from monoexplore.messages import Altimeter, FlightState, Image, Navdata
-from monoexplore.sim.drone import SimDrone, make_sim_drone
+from monoexplore.sim.drone import SimConfig, SimDrone
 from monoexplore.sim.privileged import TrajectoryFollower
 from monoexplore.sim.trajectories import Trajectory, make_trajectory
 from monoexplore.world import load_room
@@ -105,6 +105,25 @@ def fly_and_record(
     return worst
 
 
+class _ScriptedSim:
+    """The simulator from the backend registry (like every other user), with its ground truth
+    beside the ``Drone``: a scripted recording flies on the truth by design (the follower
+    steers on it; the dataset's ground truth is written from it)."""
+
+    def __init__(self, room: Room, seed: int) -> None:
+        from monoexplore.backends import open_backend
+
+        self.config = SimConfig()  # the sensors' latencies: arrival times in the dataset
+        self._backend = open_backend("sim", room, seed, sim_config=self.config)
+        self.truth = self._backend.truth
+
+    def __getattr__(self, name: str):  # the Drone protocol: clock, camera, spin, send, ...
+        return getattr(self._backend.drone, name)
+
+    def close(self) -> None:
+        self._backend.close()
+
+
 def record_dataset(
     room_spec: str | Path | Room,
     trajectory: str,
@@ -118,7 +137,7 @@ def record_dataset(
     cfg = config or RecordConfig()
     room = room_spec if isinstance(room_spec, Room) else load_room(room_spec)
     traj = make_trajectory(trajectory, room, seconds)
-    drone = make_sim_drone(room, seed=seed)
+    drone = _ScriptedSim(room, seed)
     out = Path(out_dir)
     T_body_cam = make_T(R_BODY_CAM, drone.config.sensors.camera_offset_body_m)
     info = {
