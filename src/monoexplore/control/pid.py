@@ -23,6 +23,7 @@ import numpy as np
 
 from monoexplore.control.config import PidGains
 from monoexplore.fusion.types import FilterState
+from monoexplore.geometry.transforms import wrap_angle as wrap  # one definition (issue 12)
 from monoexplore.messages import CmdVel
 
 log = logging.getLogger("monoexplore.control")
@@ -40,10 +41,6 @@ class Waypoint:
     @property
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
-
-
-def wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 def to_body(v_map_xy: np.ndarray, yaw: float) -> tuple[float, float]:

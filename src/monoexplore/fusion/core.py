@@ -34,13 +34,10 @@ from monoexplore.fusion.observations import (
 )
 from monoexplore.fusion.types import STATE_DIM, S
 from monoexplore.geometry.transforms import rpy_to_matrix
+from monoexplore.geometry.transforms import wrap_angle as wrap  # one definition (issue 12)
 
 _NS = 1e-9
 _ZERO_U = np.zeros(4)
-
-
-def wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 from monoexplore.clock import s_to_ns
 from monoexplore.errors import ConfigError
+from monoexplore.geometry.transforms import wrap_angle as wrap_pi  # one definition (issue 12)
 from monoexplore.messages import CmdVel, FlightState
 from monoexplore.sim.battery import Battery, BatteryConfig
 from monoexplore.sim.collision import CollisionEvent, ContactTracker, Touch, resolve_contact
@@ -147,10 +148,6 @@ def tilt_acceleration(roll: float, pitch: float, yaw: float, g: float) -> tuple[
 def ou_step(x: float, decay: float, kick_std: float, gauss: float) -> float:
     """D6: exact Ornstein-Uhlenbeck step, ``x e^{-dt/tau} + sigma sqrt(1 - e^{-2dt/tau}) N``."""
     return x * decay + kick_std * gauss
-
-
-def wrap_pi(a: float) -> float:
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
 
 
 class QuadrotorDynamics:

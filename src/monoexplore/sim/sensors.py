@@ -26,6 +26,7 @@ from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError, SensorError
 from monoexplore.geometry.camera import CameraModel
 from monoexplore.geometry.transforms import camera_pose_world
+from monoexplore.geometry.transforms import wrap_angle as wrap_pi  # one definition (issue 12)
 from monoexplore.messages import Altimeter, FlightState, Header, Image, Navdata
 from monoexplore.sim.interfaces import FrameLost, Renderer, SceneQueries
 from monoexplore.sim.vehicle import VehicleState
@@ -106,10 +107,6 @@ def euler_rates_to_body(s: VehicleState) -> tuple[float, float, float]:
     q = cr * s.pitch_rate + sr * cp * s.yaw_rate
     r = -sr * s.pitch_rate + cr * cp * s.yaw_rate
     return p, q, r
-
-
-def wrap_pi(a: float) -> float:
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
 
 
 def sensor_rng(seed: int, name: str) -> random.Random:
