@@ -148,3 +148,31 @@ def test_explore_flags_override_the_config_file_only_when_given(tmp_path, monkey
     (s1, f1), (s2, f2) = seen
     assert s1 == "nearest_frontier" and f1.slam_reset_s == 25.0 and f1.blackout_start_s is None
     assert s2 == "dynamic" and f2.slam_reset_s == 25.0 and f2.blackout_start_s == 30.0
+
+
+def test_bench_planner_plans_with_the_explore_part_of_its_config_file(tmp_path, monkeypatch,
+                                                                      capsys) -> None:
+    """Issue 12: ``bench planner --config FILE`` benchmarks the file's planner parameters
+    (the grid's size and origin stay the benchmark's own)."""
+    import monoexplore.bench.planner as bp
+
+    seen = []
+    real = bp.Planner
+
+    def capture(cfg):
+        seen.append(cfg)
+        return real(cfg)
+
+    monkeypatch.setattr(bp, "Planner", capture)
+    monkeypatch.setattr(bp, "bench_planner", lambda json_path, explore=None, **kw: (
+        bp.bench_one_size(50, 200, 1, explore=explore) and {}))
+    f = tmp_path / "p.yaml"
+    f.write_text("explore:\n  cloud_filter:\n    min_neighbours: 5\n  grid:\n"
+                 "    occupied_threshold: 0.5\n")
+    assert main(["bench", "planner", "--config", str(f)]) == 0
+    cfg = seen[-1]
+    assert cfg.cloud_filter.min_neighbours == 5 and cfg.grid.occupied_threshold == 0.5
+    assert cfg.grid.width_cells == 50  # the benchmark's grid
+    f.write_text("explore:\n  grid:\n    nope: 1\n")
+    assert main(["bench", "planner", "--config", str(f)]) == 2
+    assert "explore.grid.nope" in capsys.readouterr().err

@@ -111,8 +111,10 @@ def cmd_bench_render(args: argparse.Namespace) -> int:
 
 def cmd_bench_planner(args: argparse.Namespace) -> int:
     from monoexplore.bench.planner import bench_planner
+    from monoexplore.mission.config import load_mission_config
 
-    _print_json(bench_planner(args.json))
+    explore = load_mission_config(args.config).explore  # the mission tree's explore part
+    _print_json(bench_planner(args.json, explore=explore))
     return 0
 
 
@@ -490,6 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = bsub.add_parser("planner", help="exploration planner time per decision")
     b.add_argument("--json", default=None)
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_planner)
 
     b = bsub.add_parser("control", help="closed-loop hold/square/dead-reckoning figures")

@@ -21,7 +21,6 @@ import numpy as np
 
 from monoexplore.errors import ConfigError
 from monoexplore.explore import DronePose, ExploreConfig, Planner
-from monoexplore.explore.config import GridConfig
 from monoexplore.explore.distance import (
     DRA_MAX_RELATIVE_ERROR,
     dra_reference,
@@ -61,17 +60,20 @@ def synthetic_room_cloud(half_size_m: float, n_points: int, seed: int = 0) -> np
     return np.concatenate([surf, floor, out])
 
 
-def _config(size: int, resolution_m: float) -> ExploreConfig:
+def _config(size: int, resolution_m: float, base: ExploreConfig | None = None) -> ExploreConfig:
+    """``base`` (the mission tree's ``explore`` part; default the defaults) on a ``size`` x
+    ``size`` grid centred on the origin."""
     half = size * resolution_m / 2.0
-    grid = GridConfig(resolution_m=resolution_m, width_cells=size, height_cells=size,
-                      origin_xy_m=(-half, -half))
-    return replace(ExploreConfig(), grid=grid)
+    base = base or ExploreConfig()
+    grid = replace(base.grid, resolution_m=resolution_m, width_cells=size, height_cells=size,
+                   origin_xy_m=(-half, -half))
+    return replace(base, grid=grid)
 
 
 def bench_one_size(size: int, points: int, repeats: int, seed: int = 0,
-                   resolution_m: float = 0.1) -> dict:
+                   resolution_m: float = 0.1, explore: ExploreConfig | None = None) -> dict:
     """Time ``repeats`` decisions (update + plan) on a ``size`` x ``size`` grid."""
-    planner = Planner(_config(size, resolution_m))
+    planner = Planner(_config(size, resolution_m, explore))
     cloud = synthetic_room_cloud(0.4 * size * resolution_m, points, seed)
     rng = np.random.default_rng(seed + 1)
     pose = DronePose(0.0, 0.0, 1.0, 0.0)
@@ -116,10 +118,11 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def bench_distance_transforms(size: int, points: int = 5000, seed: int = 0,
-                              resolution_m: float = 0.1) -> dict:
+                              resolution_m: float = 0.1,
+                              explore: ExploreConfig | None = None) -> dict:
     """DRA (Algorithm 4, pure Python) against the exact EDTs on the benchmark room's obstacles:
     timings and DRA's error (cells)."""
-    planner = Planner(_config(size, resolution_m))
+    planner = Planner(_config(size, resolution_m, explore))
     planner.update(synthetic_room_cloud(0.4 * size * resolution_m, points, seed))
     feats = planner.occupancy.obstacle
     exact, dra = edt_reference(feats), dra_reference(feats)
@@ -145,6 +148,7 @@ def bench_planner(
     repeats: int = 30,
     seed: int = 0,
     dra_sizes: tuple[int, ...] = (100, 200),
+    explore: ExploreConfig | None = None,
 ) -> dict:
     """Run the planner benchmark; write JSON to ``json_path`` if given; return the result.
 
@@ -155,14 +159,15 @@ def bench_planner(
     """
     if points < 1 or repeats < 1 or not sizes or min((*sizes, *dra_sizes)) < 3:
         raise ConfigError("bench_planner: need points >= 1, repeats >= 1 and sizes >= 3")
-    results = [bench_one_size(s, points, repeats, seed) for s in sizes]
+    results = [bench_one_size(s, points, repeats, seed, explore=explore) for s in sizes]
     out = {
         "benchmark": "planner",
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "sizes": results,
         "decision_ms_p50": {str(r["size"]): r["decision_ms_p50"] for r in results},
         "planner_ms_p50": {str(r["size"]): r["planner_ms_p50"] for r in results},
-        "distance_transforms": [bench_distance_transforms(s, points, seed) for s in dra_sizes],
+        "distance_transforms": [bench_distance_transforms(s, points, seed, explore=explore)
+                                for s in dra_sizes],
     }
     if json_path is not None:
         Path(json_path).write_text(json.dumps(out, indent=2))
