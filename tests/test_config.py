@@ -122,3 +122,21 @@ def test_bench_explore_refuses_a_bad_config_before_any_mission(tmp_path) -> None
     with pytest.raises(ConfigError, match=r"explore\.nope"):
         bench_explore(["airlab"], ["dynamic"], [1], None, out, jobs=0, config_path=f)
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("yaml_text", "path"), [
+    ("control:\n  pid:\n    kp_rp: -1.0\n", "control.pid: "),
+    ("slam:\n  pyramid_levels: 1\n", "slam: "),
+    ("explore:\n  cloud_filter:\n    radius_m: -1\n", "explore.cloud_filter: "),
+    ("mission:\n  brake_release_mps: 5.0\n", "mission.brake_release_mps"),
+])
+def test_a_bad_value_names_where_it_is_in_the_tree(tmp_path, yaml_text, path):
+    """Issue 12: a value a section refuses names its dotted path, not only the class."""
+    from monoexplore.errors import ConfigError
+    from monoexplore.mission.config import load_mission_config
+
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml_text)
+    with pytest.raises(ConfigError) as err:
+        load_mission_config(str(f))
+    assert path in str(err.value)

@@ -36,6 +36,10 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -
         kwargs[name] = _coerce(hints[name], value, f"{path}.{name}" if path else name)
     try:
         return cls(**kwargs)
+    except ConfigError as exc:  # a section's own check: say where it is in the tree
+        if not path or str(exc).startswith(path):
+            raise
+        raise ConfigError(f"{path}: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{path or cls.__name__}: {exc}") from exc
 
