@@ -311,7 +311,8 @@ def cmd_bench_explore(args: argparse.Namespace) -> int:
     try:
         result = bench_explore(rooms, args.strategies.split(","), args.seeds,
                                args.json, args.out, jobs=args.jobs,
-                               max_flight_time_s=args.max_flight_time, config_path=args.config)
+                               max_flight_time_s=args.max_flight_time, config_path=args.config,
+                               ray_address=args.ray)
     except GridInterrupted as stop:  # the summary of what ran is written
         print(stop.result["table"])
         print(f"interrupted: {len(stop.result['failures'])} runs failed or not run; summary in "
@@ -542,6 +543,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="write over a folder that holds files")
     b.add_argument("--max-flight-time", type=float, default=None, metavar="T")
     b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    b.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the missions as Ray tasks: a local Ray with --jobs CPUs, or the "
+                   "cluster at ADDRESS (ray://host:10001, or auto)")
     b.set_defaults(func=cmd_bench_explore)
 
     b = bsub.add_parser("faults", help="one mission per (fault, room, seed): the reliability "

@@ -227,11 +227,88 @@ def _progress(i: int, n: int, row: RunRow) -> None:
     sys.stderr.flush()
 
 
+def _pin_threads() -> None:
+    """One mission per CPU: its BLAS, OpenMP and OpenCV thread pools to one thread each (a
+    Ray worker otherwise sees every core of its node and oversubscribes it)."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    with contextlib.suppress(Exception):
+        import cv2
+
+        cv2.setNumThreads(1)
+    with contextlib.suppress(Exception):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+
+
+def _ray_mission(args: tuple[str, str, int, str, float | None, str | None]) -> tuple[str, str]:
+    """A Ray task: one mission, threads pinned; returns the report's path and its text (on a
+    cluster the run folder is the worker's: the text is what comes back)."""
+    _pin_threads()
+    path = _run_in_worker(args)
+    return path, Path(path).read_text(encoding="utf-8")
+
+
+def _run_on_ray(grid: list[RunSpec], address: str | None, jobs: int,
+                finish: Callable[[tuple[RunRow, RunReport | None]], Any],
+                interrupt: Interrupt | None) -> list[tuple[RunRow, RunReport | None]]:
+    """Every run as a Ray task (1 CPU each): a local Ray with ``jobs`` CPUs when ``address``
+    is empty, else the cluster at ``address``. A task that fails is a failed row with the
+    task's error; Ctrl-C cancels the tasks (a running mission lands and reports)."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--ray needs Ray: pip install 'ray>=2.40'") from None
+    if address:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    else:
+        ray.init(num_cpus=max(1, jobs), include_dashboard=False, ignore_reinit_error=True,
+                 log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=0)(_ray_mission)
+    results: dict[int, tuple[RunRow, RunReport | None]] = {}
+    try:
+        refs = {task.remote(g.args()): i for i, g in enumerate(grid)}
+        pending = list(refs)
+        while pending:
+            if interrupt is not None and interrupt.event.is_set():
+                for r in pending:
+                    ray.cancel(r)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            for ref in ready:
+                i = refs[ref]
+                results[i] = finish(_attempt(grid[i], lambda ref=ref, i=i: _ray_result(
+                    ray, ref, grid[i]), interrupt))
+    finally:
+        ray.shutdown()
+    return [results[i] for i in range(len(grid))]
+
+
+def _ray_result(ray: Any, ref: Any, spec: RunSpec) -> str:
+    try:
+        _path, text = ray.get(ref)
+    except ray.exceptions.TaskCancelledError:
+        raise RunFailed(NOT_RUN) from None
+    except ray.exceptions.RayTaskError as exc:
+        cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+        raise RunFailed(describe_error(cause) if not isinstance(cause, RunFailed)
+                        else str(cause)) from None
+    local = spec.out / "report.json"
+    if not local.is_file():  # a cluster's worker wrote it on its own disk
+        local.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(local, text)
+    return str(local)
+
+
 def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False,
-             interrupt: Interrupt | None = None) -> list[tuple[RunRow, RunReport | None]]:
+             interrupt: Interrupt | None = None,
+             ray_address: str | None = None) -> list[tuple[RunRow, RunReport | None]]:
     """Every run of ``grid``, in grid order: inline for ``jobs == 0`` (debugging, tests), else
-    each in its own process, ``jobs`` at a time (at most one per core). After an
-    ``interrupt`` the runs not started are rows that say so (``NOT_RUN``)."""
+    each in its own process, ``jobs`` at a time (at most one per core), or (``ray_address``
+    not None: "" for a local Ray) each as a Ray task. After an ``interrupt`` the runs not
+    started are rows that say so (``NOT_RUN``)."""
     done: list[tuple[RunRow, RunReport | None]] = []
 
     def finish(res: tuple[RunRow, RunReport | None]) -> tuple[RunRow, RunReport | None]:
@@ -240,6 +317,8 @@ def run_grid(grid: list[RunSpec], jobs: int, progress: bool = False,
             _progress(len(done), len(grid), res[0])
         return res
 
+    if ray_address is not None:
+        return _run_on_ray(grid, ray_address, max(1, jobs), finish, interrupt)
     if jobs == 0:
         return [finish(_attempt(g, lambda g=g: _run_one(g.args()), interrupt)) for g in grid]
     jobs = max(1, min(int(jobs), os.cpu_count() or 1, len(grid) or 1))
@@ -397,12 +476,13 @@ def bench_markdown(rows: list[RunRow]) -> str:
 def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
                   json_path: str | Path | None, out_dir: str | Path, jobs: int = 2,
                   max_flight_time_s: float | None = None, progress: bool = True,
-                  config_path: str | Path | None = None) -> dict:
+                  config_path: str | Path | None = None, ray_address: str | None = None) -> dict:
     """Run every (room, strategy, seed) mission (``jobs`` processes at a time, at most one per
-    core; 0 = inline); write ``summary.json``, ``summary.md`` and ``coverage_<room>.png`` in
-    ``out_dir`` (and the JSON at ``json_path``); return the JSON: ``runs`` (one row per run,
-    :data:`ROW_KEYS` plus ``out_dir``), ``failures`` (the failed rows), ``summary`` (per
-    group, ``totals``) and ``table`` (Markdown)."""
+    core; 0 = inline; ``ray_address``: as Ray tasks, "" for a local Ray); write
+    ``summary.json``, ``summary.md`` and ``coverage_<room>.png`` in ``out_dir`` (and the JSON
+    at ``json_path``); return the JSON: ``runs`` (one row per run, :data:`ROW_KEYS` plus
+    ``out_dir``), ``failures`` (the failed rows), ``summary`` (per group, ``totals``) and
+    ``table`` (Markdown)."""
     from monoexplore.mission.config import load_mission_config
 
     cfg_path = None if config_path is None else str(Path(config_path).resolve())
@@ -417,7 +497,7 @@ def bench_explore(rooms: list[str], strategies: list[str], seeds: list[int],
             for r in rooms for s in strategies for n in seeds]  # fmt: skip
     interrupt = Interrupt()
     with signals_to(interrupt):
-        results = run_grid(grid, jobs, progress, interrupt)
+        results = run_grid(grid, jobs, progress, interrupt, ray_address)
     rows = [row for row, _ in results]
     _coverage_plots(out, labels, [(g, rep) for g, (_, rep) in zip(grid, results, strict=True)])
     result = {"rooms": rooms, "strategies": strategies, "seeds": seeds,
