@@ -7,8 +7,10 @@ import pytest
 
 from monoexplore.backends import Backend, DroneCapabilities, DroneHandle, open_backend
 from monoexplore.backends.registry import parse_drone_spec
+from monoexplore.clock import SimClock
 from monoexplore.drone import Drone
 from monoexplore.errors import ConfigError, MonoexploreError
+from monoexplore.geometry.camera import ardrone_front_camera
 from monoexplore.messages import CmdVel, Navdata
 from monoexplore.mission.runner import Mission
 
@@ -120,3 +122,43 @@ def test_sensor_topics_take_their_rates_from_the_declared_capabilities() -> None
         old.observe(k * 100_000_000)
     at = 29 * 100_000_000 + 150_000_000  # 0.15 s after the last state
     assert watch.status(at).ok and not old.status(at).alive
+
+
+def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion_model():
+    """Issue 12: the simulator's identified filter (0 ms control delay, its fitted motion
+    model) is the simulator's; on a hardware backend the filter takes the declared control
+    delay and tum_ardrone's published model, unless ``fusion_from_backend`` is off."""
+    import dataclasses
+
+    from monoexplore.backends.registry import ardrone_capabilities
+    from monoexplore.fusion.config import MotionModelParams
+    from monoexplore.mission.config import SIM_MOTION, MissionConfig, backend_fusion_config
+
+    base = MissionConfig().fusion
+    assert base.delay.control_delay_ms == 0.0 and base.motion == SIM_MOTION
+    hw = backend_fusion_config(base, ardrone_capabilities())
+    assert hw.delay.control_delay_ms == pytest.approx(100.0) and hw.motion == MotionModelParams()
+    assert hw.t_body_cam_m == base.t_body_cam_m and hw.noise == base.noise
+
+    class _Stub:  # a Drone that never flies: the wiring is what is tested
+        clock = SimClock()
+        camera = ardrone_front_camera()
+
+        def spin(self, duration_ns):
+            return []
+
+        def send(self, cmd):
+            pass
+
+    def delay_ms(caps, cfg=None):
+        cfg = cfg or MissionConfig(inline_mapper=True)
+        m = Mission(_Stub(), cfg, auto_start=False, capabilities=caps)
+        try:
+            return m.fusion.est.commands.delay_ns / 1e6
+        finally:
+            m.slam.close()
+
+    assert delay_ms(ardrone_capabilities()) == pytest.approx(100.0)
+    assert delay_ms(None) == 0.0  # the simulator (no capabilities, or simulated ones)
+    off = dataclasses.replace(MissionConfig(inline_mapper=True), fusion_from_backend=False)
+    assert delay_ms(ardrone_capabilities(), off) == 0.0  # the file's filter, as given

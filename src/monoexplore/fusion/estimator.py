@@ -197,6 +197,11 @@ class StateEstimator:
         """The state at ``now_ns + control delay`` -- what a command sent now will act on."""
         return self._state_at(now_ns + self.commands.delay_ns, now_ns)
 
+    def state_now(self, now_ns: int) -> FilterState:
+        """The state at ``now_ns`` itself: what the drone is doing as a command goes out
+        (equal to :meth:`predicted_state` when the control delay is 0)."""
+        return self._state_at(now_ns, now_ns)
+
     def current_state(self, now_ns: int | None = None) -> FilterState:
         """The state at the newest measurement (no look-ahead beyond it)."""
         ahead = self._look_ahead()

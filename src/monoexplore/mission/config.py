@@ -8,6 +8,7 @@ hardware, identify again.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,6 +39,16 @@ def simulator_fusion_config() -> FusionConfig:
     """The EKF settings that match the simulated AR.Drone (camera 0.12 m ahead of the body)."""
     return FusionConfig(motion=SIM_MOTION, delay=DelayConfig(control_delay_ms=0.0),
                         t_body_cam_m=(0.12, 0.0, 0.0))
+
+
+def backend_fusion_config(base: FusionConfig, capabilities: object) -> FusionConfig:
+    """(issue 12) The filter for a hardware backend: its declared control delay, and
+    tum_ardrone's published motion model instead of the one identified on the simulator
+    (identify the real drone with ``monoexplore identify`` and set ``fusion.motion`` with
+    ``fusion_from_backend: false`` to fly those instead)."""
+    delay_ms = 1e3 * float(getattr(capabilities, "control_delay_s", 0.0))
+    return dataclasses.replace(base, motion=MotionModelParams(), delay=dataclasses.replace(
+        base.delay, control_delay_ms=delay_ms))
 
 
 def _final_target() -> TargetConfig:
@@ -211,6 +222,9 @@ class MissionConfig:
     slam: SlamConfig = field(default_factory=SlamConfig)
     inline_mapper: bool = False  # True: deterministic (tests, replay fixtures), slower
     fusion: FusionConfig = field(default_factory=simulator_fusion_config)
+    # (issue 12) on a hardware backend, the filter's control delay and motion model come
+    # from the backend (backend_fusion_config); False: fly ``fusion`` as given
+    fusion_from_backend: bool = True
     control: ControlConfig = field(default_factory=lambda: ControlConfig(target=_final_target()))
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)

@@ -281,6 +281,7 @@ class FusionNode:
         self._path_ns = -(10**18)
         self._inputs = 0  # counts filter inputs: a memoised state is valid until the next one
         self._memo: tuple | None = None
+        self._memo_now: tuple | None = None
         bus.subscribe("/drone/navdata", lambda m: self._emit(self.est.on_navdata(m)))
         bus.subscribe("/drone/altimeter", lambda m: self._emit(self.est.on_altimeter(m)))
         bus.subscribe("/cmd_vel", self._on_cmd)
@@ -360,7 +361,16 @@ class FusionNode:
             self._memo = (key, self.est.predicted_state(now_ns))
         return self._memo[1]
 
-    current = predicted  # with the simulator's identified 0 ms control delay they coincide
+    def current(self, now_ns: int) -> FilterState:
+        """The state at ``now_ns`` (safety checks, trust, the pose the station shows). With
+        the simulator's identified 0 ms control delay it is :meth:`predicted` (the same
+        memo); a hardware backend's delay (issue 12) makes them differ."""
+        if self.est.commands.delay_ns == 0:
+            return self.predicted(now_ns)
+        key = (now_ns, self._inputs)
+        if self._memo_now is None or self._memo_now[0] != key:
+            self._memo_now = (key, self.est.state_now(now_ns))
+        return self._memo_now[1]
 
     def tick(self, now_ns: int) -> None:
         if now_ns - self._pose_ns < self.period:

@@ -42,7 +42,7 @@ from monoexplore.messages import (
 )
 from monoexplore.mission.commands import CommandSource, OperatorCommand
 from monoexplore.mission.communication import CommunicationNode
-from monoexplore.mission.config import MissionConfig, mission_config_yaml
+from monoexplore.mission.config import MissionConfig, backend_fusion_config, mission_config_yaml
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
 from monoexplore.mission.nodes import (
     FAULT,
@@ -78,7 +78,11 @@ class Mission:
         self.blank_view = BlankViewNode(self.bus, config.blank_view)
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
                                   m.max_mapping_lag_ms * _MS, m.view_period_ms * _MS)
-        est = StateEstimator(config.fusion)
+        fusion_cfg = config.fusion
+        if (capabilities is not None and not getattr(capabilities, "simulated", True)
+                and config.fusion_from_backend):
+            fusion_cfg = backend_fusion_config(config.fusion, capabilities)
+        est = StateEstimator(fusion_cfg)
         self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS,
                                  config.scale_recovery.max_relative_std)
         self.planner = Planner(config.explore)
