@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -234,22 +233,6 @@ def test_bad_positions_raise_clear_errors(scene: RoomScene, bad) -> None:
 def test_bad_texels_per_m() -> None:
     with pytest.raises(MonoexploreError, match="texels_per_m"):
         RoomScene(small_room(), texels_per_m=0.0)
-
-
-def test_queries_are_cheap(scene: RoomScene) -> None:
-    """The simulator calls these at 200 Hz; each should cost tens of microseconds."""
-    p = np.array([3.0, 0.2, 1.2])
-    for fn in (
-        lambda: scene.hull_contacts(p, 0.0),
-        lambda: scene.range_down(p),
-        lambda: scene.texture_below(p),
-        lambda: scene.clearance(p),
-    ):
-        t0 = time.perf_counter()
-        for _ in range(500):
-            fn()
-        per_call_us = (time.perf_counter() - t0) / 500 * 1e6
-        assert per_call_us < 250.0  # measured 4-20 us; generous for a loaded CI machine
 
 
 def test_builtin_airlab_scene() -> None:

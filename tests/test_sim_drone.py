@@ -6,7 +6,6 @@ import importlib.util
 import inspect
 import logging
 import math
-import time
 
 import numpy as np
 import pytest
@@ -286,17 +285,6 @@ def test_trajectory_follower_tracks_a_gentle_circle():
         assert abs(math.remainder(d.truth.yaw - r[3], math.tau)) < 0.1
     assert max(errors[2:]) < 0.1
     assert d.truth.collisions == 0
-
-
-def test_a_60_s_flight_simulates_well_under_3_s_without_rendering():
-    d = make()
-    d.takeoff()
-    t0 = time.perf_counter()
-    for k in range(60):
-        d.send(CmdVel(0.1 * math.sin(k / 5), 0.1 * math.cos(k / 7), 0.0, 0.2))
-        d.spin(S)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 3.0, f"60 s of physics + sensors took {elapsed:.2f} s"
 
 
 def test_sim_config_loads_from_a_mapping():

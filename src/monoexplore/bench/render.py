@@ -59,7 +59,9 @@ def bench_render(room_spec: str, frames: int, json_path: str | None, seed: int =
     if frames < 1:
         raise MonoexploreError(f"frames must be >= 1, got {frames}")
     room = load_room(room_spec)
-    scene = RoomScene(room)
+    t_scene = time.perf_counter()
+    scene = RoomScene(room)  # every wall's and obstacle's texture is generated here
+    scene_build_ms = (time.perf_counter() - t_scene) * 1e3
     camera = ardrone_front_camera()
     rng = np.random.default_rng(seed)
     poses = sample_free_poses(room, scene, frames + WARMUP_FRAMES, rng)
@@ -80,6 +82,7 @@ def bench_render(room_spec: str, frames: int, json_path: str | None, seed: int =
         "render_ms_p50": round(float(np.percentile(t, 50)), 3),
         "render_ms_p95": round(float(np.percentile(t, 95)), 3),
         "render_ms_mean": round(float(t.mean()), 3),
+        "scene_build_ms": round(scene_build_ms, 1),  # textures and geometry, once per room
         "backend": "mujoco-egl",
         "mujoco_version": _mujoco_version(),
     }
