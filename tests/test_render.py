@@ -353,11 +353,13 @@ def test_bench_and_render_view_on_airlab(tmp_path) -> None:
         "render_ms_p50",
         "render_ms_p95",
         "render_ms_mean",
+        "scene_build_ms",
         "backend",
         "mujoco_version",
     }
     assert (res["room"], res["frames"], res["width"], res["height"]) == ("airlab", 8, 640, 360)
     assert 0 < res["render_ms_p50"] <= res["render_ms_p95"]
+    assert res["scene_build_ms"] > 0
     png = tmp_path / "view.png"
     img = render_view("airlab", 2.0, 3.0, 1.2, 0.0, str(png))
     assert cv2.imread(str(png)).shape == (360, 640, 3)
