@@ -73,10 +73,12 @@ def main() -> None:
                                coverage=None, events=[], states=[])
                 per_fault.setdefault(fault_dir.name, []).append(row)
     for key, r in listed.items():  # runs the grid lists but that have no folder yet
-        fault = key[0]
-        if not any(x["room"] == r.get("room_label", r["room"]) for x in per_fault.get(fault, [])):
+        fault, label = key[0], str(r["room"]).replace(":", "-")
+        if not any(x["room"] == label for x in per_fault.get(fault, [])):
+            not_run = "not run" in str(r.get("unhandled_exception") or "")
             per_fault.setdefault(fault, []).append(
-                {"fault": fault, "room": r["room"], "outcome": r.get("outcome") or "NOT_RUN",
+                {"fault": fault, "room": label,
+                 "outcome": "NOT_RUN" if not_run else (r.get("outcome") or "NOT_RUN"),
                  "collisions": r.get("collisions"), "clearance": r.get("min_clearance_m"),
                  "coverage": r.get("coverage"), "events": [], "states": []})
     print("| fault | runs | outcomes | collisions | min clearance | what the mission did "
