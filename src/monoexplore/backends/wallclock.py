@@ -1,9 +1,12 @@
 """What every hardware backend shares: the wall clock, the camera, ``spin`` as "wait, then
-take what arrived", and the link's event log that the mission publishes."""
+take what arrived", the link's event log that the mission publishes, and the read-only
+diagnostics that ``drone check`` prints."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Mapping
+from typing import Protocol
 
 from monoexplore.clock import WallClock
 from monoexplore.drone.interface import SensorMessage
@@ -47,3 +50,31 @@ class WallClockDrone:
 
     def _event(self, what: str) -> None:
         self.events.append((self._clock.now_ns(), what))
+
+
+class _LinkStats(Protocol):
+    @property
+    def counters(self) -> Mapping[str, int]: ...
+
+    @property
+    def decode_ms(self) -> Iterable[float]: ...
+
+
+class LinkDiagnostics:
+    """What ``drone check`` reads from a backend's link, and nothing that flies: the link's
+    counters and video decode times (copies), and the command round trip where the drone
+    has a query/reply channel (this base has none: an empty list)."""
+
+    __slots__ = ("__stats",)
+
+    def __init__(self, stats: _LinkStats) -> None:
+        self.__stats = stats
+
+    def round_trip_ms(self, n: int = 5) -> list[float]:
+        return []
+
+    def counters(self) -> dict[str, int]:
+        return dict(self.__stats.counters)
+
+    def decode_ms(self) -> list[float]:
+        return list(self.__stats.decode_ms)

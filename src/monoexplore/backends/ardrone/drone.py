@@ -36,7 +36,7 @@ from monoexplore.backends.ardrone.protocol import (
     navdata_from_packet,
     parse_navdata,
 )
-from monoexplore.backends.wallclock import WallClockDrone
+from monoexplore.backends.wallclock import LinkDiagnostics, WallClockDrone
 from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError, MonoexploreError
 from monoexplore.geometry.camera import CameraModel, ardrone_front_camera
@@ -299,20 +299,11 @@ class ArdroneDrone(WallClockDrone):
                     s.close()
 
 
-class ArdroneDiagnostics:
-    """What ``drone check`` reads from the link: counters and decode times (the AR.Drone has
-    no query/reply channel: its round trip is not measured)."""
+class ArdroneDiagnostics(LinkDiagnostics):
+    """The AR.Drone's link counters and decode times; it has no query/reply channel, so its
+    round trip is not measured."""
 
-    __slots__ = ("__drone",)
+    __slots__ = ()
 
     def __init__(self, drone: ArdroneDrone) -> None:
-        self.__drone = drone
-
-    def round_trip_ms(self, n: int = 5) -> list[float]:
-        return []
-
-    def counters(self) -> dict[str, int]:
-        return dict(self.__drone.counters)
-
-    def decode_ms(self) -> list[float]:
-        return list(self.__drone.decode_ms)
+        super().__init__(drone)

@@ -29,7 +29,7 @@ from monoexplore.backends.tello.protocol import (
     navdata_from_state,
     rc_from_cmd,
 )
-from monoexplore.backends.wallclock import WallClockDrone
+from monoexplore.backends.wallclock import LinkDiagnostics, WallClockDrone
 from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError
 from monoexplore.geometry.camera import CameraModel, tello_camera
@@ -224,13 +224,14 @@ class TelloDrone(WallClockDrone):
             self.client.rc(sticks)
 
 
-class TelloDiagnostics:
-    """What ``drone check`` measures on the link, and nothing that flies: the command round
-    trip (a ``battery?`` query) and the client's counters and decode times."""
+class TelloDiagnostics(LinkDiagnostics):
+    """The Tello client's counters and decode times, and the command round trip (a
+    ``battery?`` query)."""
 
     __slots__ = ("__client",)
 
     def __init__(self, drone: TelloDrone) -> None:
+        super().__init__(drone.client)
         self.__client = drone.client
 
     def round_trip_ms(self, n: int = 5) -> list[float]:
@@ -240,9 +241,3 @@ class TelloDiagnostics:
             self.__client.command("battery?", 2.0)
             out.append((time.perf_counter() - t) * 1e3)
         return out
-
-    def counters(self) -> dict[str, int]:
-        return dict(self.__client.counters)
-
-    def decode_ms(self) -> list[float]:
-        return list(self.__client.decode_ms)
