@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from monoexplore.backends.h264 import nal_type, nal_units
 from monoexplore.backends.tello.protocol import (
     VIDEO_MTU,
     FrameAssembler,
@@ -20,14 +21,13 @@ from monoexplore.backends.tello.protocol import (
     cmd_from_rc,
     format_rc,
     format_state,
-    nal_type,
-    nal_units,
     navdata_from_state,
     packetize,
     parse_rc,
     parse_state,
     rc_from_cmd,
     state_from_navdata,
+    tof_cm_from_range,
 )
 from monoexplore.errors import ConfigError
 from monoexplore.messages import CmdVel, FlightState, Header, Navdata
@@ -73,6 +73,17 @@ def test_navdata_is_flu_and_si():
     assert n.altitude_m == pytest.approx(1.2) and n.battery_pct == 80.0
     assert n.accel_mps2 == pytest.approx((0.0, 0.0, 9.80665))  # at rest: +1 g up
     assert n.state is FlightState.HOVERING
+
+
+def test_the_tof_is_the_range_sensors_reading_or_ten_without_an_echo():
+    assert tof_cm_from_range(1.234) == pytest.approx(123.4)
+    assert tof_cm_from_range(0.29) == 10.0 and tof_cm_from_range(math.nan) == 10.0
+    n = Navdata(Header(0, 0, "base_link"), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 50.0,
+                FlightState.FLYING)
+    assert state_from_navdata(n, 150.0).tof_cm == pytest.approx(150.0)  # from the navdata
+    # the emulator passes its ultrasound range: over a 0.75 m desk the ToF reads 0.75 m
+    assert state_from_navdata(n, 150.0, range_m=0.75).tof_cm == pytest.approx(75.0)
+    assert state_from_navdata(n, 150.0, range_m=math.nan).tof_cm == 10.0
 
 
 @settings(max_examples=60, deadline=None)

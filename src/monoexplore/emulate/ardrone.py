@@ -41,7 +41,7 @@ from monoexplore.backends.ardrone.protocol import (
     packet_from_navdata,
     parse_at,
 )
-from monoexplore.backends.tello.protocol import nal_type, nal_units
+from monoexplore.backends.h264 import nal_type, nal_units
 from monoexplore.emulate.link import (
     H264Encoder,
     LinkFaults,

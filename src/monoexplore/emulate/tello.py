@@ -32,6 +32,7 @@ from monoexplore.backends.tello.protocol import (
     packetize,
     parse_rc,
     state_from_navdata,
+    tof_cm_from_range,
 )
 from monoexplore.emulate.link import (
     H264Encoder,
@@ -190,7 +191,7 @@ class TelloEmulator(WallClockLoop):
         if q == "height":
             return f"{round(self._height_cm() / 10)}dm"
         if q == "tof":
-            return f"{round(self._tof_cm() * 10)}mm"
+            return f"{round(tof_cm_from_range(self._range_m()) * 10)}mm"
         if q == "time":
             return f"{round(self._motor_s)}s"
         if q == "attitude" and n is not None:
@@ -205,10 +206,9 @@ class TelloEmulator(WallClockLoop):
     def _height_cm(self) -> float:
         return 100.0 * max(0.0, float(self.truth.position[2]) - self._start_z)
 
-    def _tof_cm(self) -> float:
-        a = self._alt
-        return 10.0 if a is None or not math.isfinite(a.range_m) or a.range_m < 0.3 else (
-            100.0 * a.range_m)
+    def _range_m(self) -> float:
+        """The simulated ultrasound's last range: what the Tello's ToF would see."""
+        return math.nan if self._alt is None else self._alt.range_m
 
     def _on_sensor(self, m: object, now: float) -> None:
         if isinstance(m, Navdata):
@@ -250,8 +250,8 @@ class TelloEmulator(WallClockLoop):
         if self.sdk and self.client is not None and now >= self._next_state_s and (
                 self._nav is not None):
             self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now - STATE_PERIOD_S)
-            st = state_from_navdata(self._nav, self._height_cm(), self._motor_s)
-            st = dataclasses.replace(st, tof_cm=self._tof_cm())
+            st = state_from_navdata(self._nav, self._height_cm(), self._motor_s,
+                                    range_m=self._range_m())
             self.outbox.put(format_state(st), (self.client, self.ports.state),
                             time.monotonic_ns())
             self.counters["states"] += 1

@@ -20,9 +20,10 @@ the y and z speeds change sign.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from monoexplore.backends.h264 import nal_type, nal_units
 from monoexplore.errors import ConfigError
 from monoexplore.messages import Altimeter, CmdVel, FlightState, Header, Navdata
 
@@ -183,11 +184,18 @@ def altimeter_from_state(s: TelloState, header: Header) -> Altimeter:
     return Altimeter(header, altimeter_range_m(s))
 
 
-def state_from_navdata(n: Navdata, h_cm: float, time_s: float = 0.0) -> TelloState:
+def tof_cm_from_range(range_m: float) -> float:
+    """The ``tof`` a Tello reports for a downward range (m): cm, or 10 with no echo."""
+    return TOF_NO_ECHO_CM if not math.isfinite(range_m) or range_m < 0.3 else 100.0 * range_m
+
+
+def state_from_navdata(n: Navdata, h_cm: float, time_s: float = 0.0,
+                       range_m: float | None = None) -> TelloState:
     """The emulator's side: the Tello state a simulated drone's navdata stands for (the
-    exact inverse of :func:`navdata_from_state`, to the Tello's integer resolution)."""
-    tof = TOF_NO_ECHO_CM if not math.isfinite(n.altitude_m) or n.altitude_m < 0.3 else (
-        100.0 * n.altitude_m)
+    exact inverse of :func:`navdata_from_state`, to the Tello's integer resolution).
+    ``tof`` comes from ``range_m`` (the downward range sensor) when given, else from the
+    navdata's altitude."""
+    tof = tof_cm_from_range(n.altitude_m if range_m is None else range_m)
     ax, ay, az = n.accel_mps2
     return TelloState(
         pitch_deg=-math.degrees(n.pitch_rad), roll_deg=math.degrees(n.roll_rad),
@@ -238,23 +246,6 @@ def parse_rc(text: str) -> tuple[int, int, int, int]:
 
 
 # --- H.264 Annex-B over datagrams ------------------------------------------------------------
-
-def nal_units(data: bytes) -> Iterator[bytes]:
-    """The NAL units of an Annex-B byte string, each with its start code (3 or 4 bytes)."""
-    starts: list[int] = []
-    i = data.find(b"\x00\x00\x01")
-    while i >= 0:
-        starts.append(i - 1 if i > 0 and data[i - 1] == 0 else i)
-        i = data.find(b"\x00\x00\x01", i + 3)
-    for k, s in enumerate(starts):
-        yield data[s:starts[k + 1] if k + 1 < len(starts) else len(data)]
-
-
-def nal_type(nal: bytes) -> int:
-    """The type (low five bits of the header byte) of a NAL unit with its start code."""
-    off = 4 if nal.startswith(b"\x00\x00\x00\x01") else 3
-    return nal[off] & 0x1F if len(nal) > off else -1
-
 
 def packetize(access_unit: bytes, mtu: int = VIDEO_MTU) -> list[bytes]:
     """The datagrams a Tello sends for one encoded frame: SPS and PPS (types 7, 8) as separate
