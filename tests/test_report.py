@@ -56,7 +56,7 @@ DESIGN_KEYS = (
 # Ours (docs/evaluation.md): always written, optional when reading.
 OUR_KEYS = ("collision_events", "stop_reason", "unscaled_flight_s", "peak_rss_mb",
             "flight_realtime_factor", "stage_cpu_ms_per_s", "faults", "workers",
-            "ablation")
+            "scoring", "ablation")
 WALL_HIT = {"t_s": 12.5, "position": [1.25, -0.5, 1.0], "surface": {"kind": "wall", "edge": 3},
             "mission_state": "moving", "impact_speed_mps": 0.3, "crash": False}
 
@@ -80,6 +80,22 @@ def test_report_has_exactly_the_design_keys_plus_ours():
     assert REQUIRED_KEYS == DESIGN_KEYS
     assert EXTENSION_KEYS == OUR_KEYS
     assert (*DESIGN_KEYS, *OUR_KEYS) == ALL_KEYS
+
+
+def test_a_hardware_flight_reports_null_for_what_needs_ground_truth(tmp_path):
+    """DESIGN §4: null only where the quantity does not exist for that run."""
+    r = make_report(coverage=None, coverage_curve=[], free_precision=None,
+                    occupied_precision=None, occupied_recall=None, collisions=None,
+                    min_clearance_m=None, path_length_m=None, ate_rmse_m=None,
+                    scale_error=None, scoring="none")
+    write_report(r, tmp_path / "report.json")
+    assert load_report(tmp_path / "report.json") == r
+    with pytest.raises(ReportError, match="coverage_curve"):  # a curve needs a coverage
+        make_report(coverage=None, scoring="none")
+    with pytest.raises(ReportError, match="scoring"):
+        make_report(scoring="guessed")
+    with pytest.raises(ReportError, match="coverage_curve"):  # a sim run still needs its curve
+        make_report(coverage_curve=[])
 
 
 def test_json_round_trip_keeps_every_key(tmp_path):
@@ -206,7 +222,7 @@ def test_unknown_keys_and_bad_files_are_clear_errors(tmp_path):
     ("key", "value", "message"),
     [
         ("coverage", 1.2, r"\[0, 1\]"),
-        ("coverage", None, "null"),
+        ("keyframes", None, "null"),  # coverage may be null (a hardware flight): not this
         ("outcome", "exploded", "complete, battery"),
         ("collisions", -1, ">= 0"),
         ("collisions", True, "integer"),

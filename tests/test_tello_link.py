@@ -3,14 +3,12 @@ and the emulator's own protocol rules."""
 
 from __future__ import annotations
 
-import socket
-import threading
 import time
 
 import numpy as np
 import pytest
 
-from _link import spin_for
+from _link import TelloEmulatorThread, free_udp_ports, spin_for
 from monoexplore.backends import open_backend
 from monoexplore.backends.tello.client import TelloClient, TelloLinkError
 from monoexplore.backends.tello.drone import TelloConfig
@@ -20,31 +18,7 @@ from monoexplore.messages import Altimeter, CmdVel, FlightState, Image, Navdata
 pytestmark = pytest.mark.slow
 
 
-def _free_udp_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
-class _Emulator:
-    def __init__(self, **kw) -> None:
-        from monoexplore.emulate.tello import TelloEmulator
-
-        self.ports = TelloPorts(*_free_udp_ports(3))
-        self.emu = TelloEmulator("airlab", 1, ports=self.ports, fps=10, **kw)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self.emu.run, kwargs={"stop": self.stop},
-                                       daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(10)
-        self.emu.close()
+_Emulator = TelloEmulatorThread
 
 
 @pytest.fixture
@@ -158,7 +132,7 @@ def test_the_emulator_answers_as_a_tello(emulator):
 
 
 def test_a_silent_drone_is_one_clear_error():
-    port = _free_udp_ports(3)
+    port = free_udp_ports(3)
     cfg = TelloConfig(ports=TelloPorts(*port), connect_timeout_s=1.0)
     t = time.monotonic()
     with pytest.raises(TelloLinkError, match=f"no Tello answers at 127.0.0.1:{port[0]}"):

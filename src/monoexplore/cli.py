@@ -167,20 +167,34 @@ def cmd_explore(args: argparse.Namespace) -> int:
     from monoexplore.mission.runner import explore
 
     cfg = load_mission_config(args.config)  # before take-off: a bad file flies nothing
-    parse_drone_spec(args.drone)  # an unknown backend: one line, nothing started
+    name, _ = parse_drone_spec(args.drone)  # an unknown backend: one line, nothing started
+    room = args.room or ("airlab" if name == "sim" else None)
     # a flag overrides the file only when given: `--config RUN/config.yaml` re-runs a run
     strategy = args.strategy or cfg.explore.strategy.value
-    out = args.out or f"runs/{args.room}-{strategy}-{args.seed}"
+    out = args.out or f"runs/{room or name}-{strategy}-{args.seed}"
+    options = _backend_options(args)
     _out_dir(out, args.force)
     if args.blackout_at is not None:  # added to the file's faults, not instead of them
         cfg = dataclasses.replace(cfg, faults=dataclasses.replace(
             cfg.faults, blackout_start_s=args.blackout_at, blackout_duration_s=args.blackout_s))
-    report = explore(args.room, args.seed, out, strategy=strategy,
+    report = explore(room, args.seed, out, strategy=strategy,
                      max_flight_time_s=args.max_flight_time, progress=not args.quiet,
-                     config=cfg, drone=args.drone, started_s=_STARTED_S)
+                     config=cfg, drone=args.drone, started_s=_STARTED_S,
+                     backend_options=options)
     d = report.to_dict()
     d.pop("coverage_curve")
     _print_json(d | {"out": out})
+    return 0
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from monoexplore.mission.score import score_run
+    from monoexplore.world import load_room
+
+    report = score_run(args.run, load_room(args.room), args.truth, args.out)
+    d = report.to_dict()
+    d.pop("coverage_curve")
+    _print_json(d | {"out": str(args.out or f"{args.run}/scored")})
     return 0
 
 
@@ -380,9 +394,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="runs/airlab")
     s.set_defaults(func=cmd_demo)
 
+    def hardware_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--ports", default=None, metavar="P1,P2,P3",
+                       help="tello: CMD,STATE,VIDEO (the drone's command port, this side's "
+                       "state and video ports); ardrone: NAVDATA,VIDEO,AT (the drone's)")
+        p.add_argument("--camera", default=None, metavar="CAMERA.yaml",
+                       help="a hardware drone's calibration (ROS camera_info YAML, from "
+                       "`monoexplore calibrate`) instead of the backend's default")
+
     strategies = ["dynamic", "circle", "star", "double_half_star", "nearest_frontier"]
     s = sub.add_parser("explore", help="fly an autonomous exploration mission (the main job)")
-    s.add_argument("--room", default="airlab", help=room_help)
+    s.add_argument("--room", default=None, help=room_help + " (default airlab). With a "
+                   "hardware --drone: the measured room the drone takes off in, at the file's "
+                   "start pose, used only to score the map after landing (default: none)")
     s.add_argument("--seed", type=_nonnegative_int, default=1)
     s.add_argument("--out", default=None, help="run folder (default runs/ROOM-STRATEGY-SEED)")
     s.add_argument("--strategy", default=None, choices=strategies,
@@ -396,6 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
+    hardware_args(s)
     s.add_argument("--force", action="store_true", help="write over a run folder that holds files")
     s.set_defaults(func=cmd_explore)
 
@@ -419,6 +444,17 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the effective tree (defaults, or FILE over them)")
     c.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     c.set_defaults(func=cmd_config_show)
+
+    s = sub.add_parser("score", help="score a recorded run against a floor plan (and a true "
+                       "trajectory): a hardware flight, or one through an emulator")
+    s.add_argument("run", metavar="RUN_DIR", help="a run folder (report.json, run.mcap)")
+    s.add_argument("--room", required=True, help="the floor plan: " + room_help)
+    s.add_argument("--truth", default=None, metavar="LOG",
+                   help="the true trajectory, TUM with unix times (emulate --truth LOG; "
+                   "LOG.json beside it gives the emulator's contacts)")
+    s.add_argument("--out", default=None, help="folder for the scored report (default "
+                   "RUN_DIR/scored)")
+    s.set_defaults(func=cmd_score)
 
     s = sub.add_parser("replay", help="replay a run.mcap through the exploration manager")
     s.add_argument("recording", help="run.mcap written by `monoexplore explore`")
@@ -470,9 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = dsub.add_parser("check", help="connect, stream a few seconds without taking off, "
                         "print battery, video fps, decode time, navdata rate, link latency")
     d.add_argument("--drone", required=True, metavar="NAME[:HOST]", help=DRONE_HELP)
-    d.add_argument("--ports", default=None, metavar="P1,P2,P3",
-                   help="tello: CMD,STATE,VIDEO (the drone's command port, this side's state "
-                   "and video ports); ardrone: NAVDATA,VIDEO,AT (the drone's)")
+    hardware_args(d)
     d.add_argument("--seconds", type=_positive_float, default=5.0)
     d.add_argument("--json", default=None)
     d.set_defaults(func=cmd_drone_check)
@@ -656,22 +690,38 @@ def cmd_emulate_tello(args: argparse.Namespace) -> int:
     return _serve(emu, args.seconds)
 
 
+def _backend_options(args: argparse.Namespace) -> dict[str, object]:
+    """A hardware backend's ``--ports`` and ``--camera`` (checked before anything opens)."""
+    from monoexplore.errors import ConfigError
+
+    options: dict[str, object] = {}
+    ports, camera = getattr(args, "ports", None), getattr(args, "camera", None)
+    name = args.drone.partition(":")[0]
+    if (ports is not None or camera is not None) and name == "sim":
+        raise ConfigError("--ports and --camera are for a hardware --drone (tello, ardrone); "
+                          "the simulator's camera is the run config's")
+    if camera is not None:
+        from monoexplore.geometry.camera import CameraModel
+
+        options["camera"] = CameraModel.load_yaml(camera)
+    if ports is not None and name == "tello":
+        from monoexplore.backends.tello.drone import TelloConfig
+
+        options["tello_config"] = TelloConfig(ports=_tello_ports(ports))
+    elif ports is not None and name == "ardrone":
+        from monoexplore.backends.ardrone.drone import ArdroneConfig
+
+        options["ardrone_config"] = ArdroneConfig(ports=_ardrone_ports(ports))
+    return options
+
+
 def cmd_drone_check(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from monoexplore.backends.check import drone_check
     from monoexplore.eval.report import atomic_write
 
-    options = {}
-    if args.ports is not None and args.drone.startswith("tello"):
-        from monoexplore.backends.tello.drone import TelloConfig
-
-        options["tello_config"] = TelloConfig(ports=_tello_ports(args.ports))
-    elif args.ports is not None and args.drone.startswith("ardrone"):
-        from monoexplore.backends.ardrone.drone import ArdroneConfig
-
-        options["ardrone_config"] = ArdroneConfig(ports=_ardrone_ports(args.ports))
-    result = drone_check(args.drone, args.seconds, **options)
+    result = drone_check(args.drone, args.seconds, **_backend_options(args))
     for k in ("backend", "battery_pct", "video_fps", "image_size", "decode_ms_p50",
               "navdata_hz", "altimeter_hz", "command_rtt_ms_p50", "connect_s"):
         print(f"{k:20s} {result[k]}")

@@ -52,6 +52,8 @@ class WallClock:
 
     def __init__(self) -> None:
         self._t0 = time.monotonic_ns()
+        #: the unix time of clock zero: a recording's stamps meet a truth log's unix times
+        self.unix_at_zero_s = time.time()
 
     def now_ns(self) -> int:
         return time.monotonic_ns() - self._t0

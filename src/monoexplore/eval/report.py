@@ -171,14 +171,14 @@ class RunReport:
     flight_time_s: float
     wall_time_s: float
     realtime_factor: float | None
-    coverage: float
+    coverage: float | None
     coverage_curve: tuple[tuple[float, float], ...]
     free_precision: float | None
     occupied_precision: float | None
     occupied_recall: float | None
-    collisions: int
-    min_clearance_m: float
-    path_length_m: float
+    collisions: int | None
+    min_clearance_m: float | None
+    path_length_m: float | None
     tracking_losses: int
     recoveries: int
     ate_rmse_m: float | None
@@ -201,18 +201,29 @@ class RunReport:
     #: adjustment went on in the mission's process; ``camera_dead``: no render worker left);
     #: [] when the run had none, None in reports written before the key
     workers: tuple[Mapping[str, Any], ...] | None = None
+    #: (issue 15) what the run was scored against: ``simulator`` (its ground truth),
+    #: ``floor_plan`` (the map against a room file; no true trajectory: collisions, clearance,
+    #: path length, ATE and scale error null), ``floor_plan+truth_log`` (``monoexplore
+    #: score --truth``), ``none`` (a hardware flight without a room file: every
+    #: ground-truth figure null); None in reports written before the key
+    scoring: str | None = None
     ablation: str | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _check_field(f.name, getattr(self, f.name)))
+        if self.scoring is not None and self.scoring not in SCORINGS:
+            raise ReportError("scoring", f"{self.scoring!r} is not one of {', '.join(SCORINGS)}")
         if self.recoveries > self.tracking_losses:
             raise ReportError("recoveries", f"{self.recoveries} > tracking_losses")
         events = self.collision_events
-        if events is not None and len(events) != self.collisions:
+        if events is not None and len(events) != (self.collisions or 0):
             raise ReportError("collision_events",
                               f"{len(events)} entries but collisions = {self.collisions}")
-        _check_curve(self.coverage_curve, self.flight_time_s)
+        if self.coverage is None and self.coverage_curve:
+            raise ReportError("coverage_curve", "points without a coverage (no floor plan)")
+        if self.coverage is not None:  # a run without a floor plan has no curve
+            _check_curve(self.coverage_curve, self.flight_time_s)
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -245,6 +256,8 @@ class RunReport:
             raise ReportError(exc.field, exc.message, source) from None
 
 
+#: the values of ``RunReport.scoring``
+SCORINGS = ("simulator", "floor_plan", "floor_plan+truth_log", "none")
 ALL_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RunReport))
 REQUIRED_KEYS: tuple[str, ...] = tuple(
     f.name for f in dataclasses.fields(RunReport) if f.default is dataclasses.MISSING)

@@ -22,9 +22,11 @@ from monoexplore.world.room import Room
 
 @dataclass
 class TruthLog:
-    """Ground-truth samples of one run (evaluation only)."""
+    """Ground-truth samples of one run (evaluation only). ``probe`` None: a hardware flight
+    (no truth while flying): only the estimate and the mission state are sampled, and the
+    take-off pose is the room file's start (where the pilot put the drone), if any."""
 
-    probe: object  # sim.truth.TruthProbe
+    probe: object | None  # sim.truth.TruthProbe
     takeoff_xy: tuple[float, float] = (0.0, 0.0)
     takeoff_yaw: float = 0.0
     t_ns: list[int] = field(default_factory=list)
@@ -34,14 +36,17 @@ class TruthLog:
     states: list[str | None] = field(default_factory=list)  # the mission's state, per sample
 
     def __post_init__(self) -> None:
+        if self.probe is None:
+            return
         p = self.probe.position
         self.takeoff_xy, self.takeoff_yaw = (float(p[0]), float(p[1])), float(self.probe.yaw)
 
     def sample(self, now_ns: int, est_xyz_map: np.ndarray | None,
                mission_state: str | None = None) -> None:
         self.t_ns.append(int(now_ns))
-        self.xyz.append(self.probe.position)
-        self.cam.append(self.probe.T_world_cam[:3, 3])
+        if self.probe is not None:
+            self.xyz.append(self.probe.position)
+            self.cam.append(self.probe.T_world_cam[:3, 3])
         self.est.append(None if est_xyz_map is None else np.asarray(est_xyz_map, dtype=float))
         self.states.append(mission_state)
 
@@ -62,6 +67,8 @@ class TruthLog:
         return world_to_map_xyz(np.array(self.xyz), self.takeoff_xy, self.takeoff_yaw)[:, :2]
 
     def ate(self) -> float | None:
+        if not self.xyz:
+            return None
         pairs = [(e, p) for e, p in zip(self.est, self.xyz, strict=True) if e is not None]
         if not pairs:
             return None
@@ -71,7 +78,7 @@ class TruthLog:
     def true_scale(self, slam_cams: list[tuple[int, np.ndarray, int]]) -> float | None:
         """Metres per SLAM unit of the final map: Sim(3) of GOOD SLAM camera positions onto the
         true camera positions at the same time (at least 10 frames)."""
-        if not slam_cams or not self.t_ns:
+        if not slam_cams or not self.cam:
             return None
         final = slam_cams[-1][2]
         cams = [(t, c) for t, c, mid in slam_cams if mid == final]
@@ -149,24 +156,33 @@ def _median(v: list[float]) -> float | None:
     return float(np.median(v)) if v else None
 
 
-def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> RunReport:
-    """Score the run against the truth; write map.png and coverage.png; return the report."""
+def evaluate_run(room: Room | None, truth: TruthLog, rec: RunRecord, out_dir: Path) -> RunReport:
+    """Score the run; write map.png, coverage.png and trajectory.csv; return the report.
+
+    With the simulator's truth (``truth.probe``) every figure is scored (``scoring``
+    ``simulator``). A hardware flight has none: with a room file its map is scored against
+    the floor plan, the drone having taken off at the room's start (``floor_plan``; the
+    figures that need the true trajectory are null until ``monoexplore score --truth``), and
+    without one nothing is (``none``)."""
     probe = truth.probe
-    ev = GridEvaluator(room, truth.takeoff_xy, truth.takeoff_yaw)
-    m = ev(rec.final_grid)
-    outcome = Outcome.CRASHED if probe.crashed else rec.outcome
+    ev = GridEvaluator(room, truth.takeoff_xy, truth.takeoff_yaw) if room is not None else None
+    m = ev(rec.final_grid) if ev is not None else None
+    outcome = Outcome.CRASHED if probe is not None and probe.crashed else rec.outcome
     s_true = truth.true_scale(rec.slam_cams)
     est_path = [e[:2] for e in truth.est if e is not None]
-    path_len = float(probe.path_length_m)
-    events = collision_events(room, truth, rec.takeoff_ns)
+    events = collision_events(room, truth, rec.takeoff_ns) if probe is not None else None
     report = RunReport(
         room=rec.room_name, seed=rec.seed, strategy=rec.strategy, outcome=outcome,
         flight_time_s=rec.flight_time_s, wall_time_s=rec.wall_time_s,
         realtime_factor=rec.flight_time_s / rec.wall_time_s if rec.wall_time_s > 0 else None,
-        coverage=m.coverage, coverage_curve=tuple(_curve(ev, rec)),
-        free_precision=m.free_precision, occupied_precision=m.occupied_precision,
-        occupied_recall=m.occupied_recall, collisions=int(probe.collisions),
-        min_clearance_m=float(probe.min_clearance_m or 0.0), path_length_m=path_len,
+        coverage=m.coverage if m is not None else None,
+        coverage_curve=tuple(_curve(ev, rec)) if ev is not None else (),
+        free_precision=m.free_precision if m is not None else None,
+        occupied_precision=m.occupied_precision if m is not None else None,
+        occupied_recall=m.occupied_recall if m is not None else None,
+        collisions=int(probe.collisions) if probe is not None else None,
+        min_clearance_m=float(probe.min_clearance_m or 0.0) if probe is not None else None,
+        path_length_m=float(probe.path_length_m) if probe is not None else None,
         tracking_losses=rec.tracking_losses, recoveries=rec.recoveries, ate_rmse_m=truth.ate(),
         scale_error=scale_error(rec.est_scale, s_true) if s_true else None,
         collision_events=events,
@@ -174,17 +190,23 @@ def evaluate_run(room: Room, truth: TruthLog, rec: RunRecord, out_dir: Path) -> 
         keyframes=rec.keyframes, map_points=rec.map_points, ablation=rec.ablation,
         stop_reason=rec.stop_reason or outcome.value, unscaled_flight_s=rec.unscaled_flight_s,
         peak_rss_mb=rec.peak_rss_mb, stage_cpu_ms_per_s=rec.stage_cpu_ms_per_s,
-        faults=rec.faults, workers=rec.workers)
+        faults=rec.faults, workers=rec.workers,
+        scoring="simulator" if probe is not None else "floor_plan" if room is not None
+        else "none")
     title = f"{rec.room_name} · {rec.strategy} · seed {rec.seed} · {outcome.value}"
+    if probe is None:
+        title += " · no true path" if room is not None else " · no ground truth"
     save_map_figure(room, rec.final_grid, truth.true_xy_map(), truth.takeoff_xy,
                     truth.takeoff_yaw, out_dir / "map.png", title,
                     visited=visited_grid(rec.final_grid, rec.visited_mask),
                     targets=rec.targets_xy if len(rec.targets_xy) else None,
                     estimated_path_xy_map=np.array(est_path) if est_path else None,
                     metrics=m, ablation=rec.ablation,
-                    collisions_xy_map=np.array([e.position[:2] for e in events]).reshape(-1, 2))
-    save_coverage_plot({f"{rec.room_name}/{rec.strategy}/{rec.seed}": report.coverage_curve},
-                       out_dir / "coverage.png", ablation=rec.ablation)
+                    collisions_xy_map=None if events is None else np.array(
+                        [e.position[:2] for e in events]).reshape(-1, 2))
+    save_coverage_plot({f"{rec.room_name}/{rec.strategy}/{rec.seed}": report.coverage_curve}
+                       if report.coverage_curve else {}, out_dir / "coverage.png",
+                       ablation=rec.ablation)
     write_trajectory_csv(truth, rec.takeoff_ns, out_dir / "trajectory.csv", rec.ablation)
     return report
 
@@ -194,7 +216,8 @@ def write_trajectory_csv(truth: TruthLog, takeoff_ns: int | None, path: Path,
     """The flown (true) and the estimated position at every control tick, in the map frame,
     with the mission state: ``t_s`` (flight time; before take-off negative), ``true_x, true_y,
     true_z``, ``est_x, est_y, est_z`` (empty without an estimate), ``state``. Evaluation side:
-    for ATE and divergence analyses (scripts/tuning/pose_odometry.py --truth)."""
+    for ATE and divergence analyses (scripts/tuning/pose_odometry.py --truth). A hardware
+    flight has no true columns (empty)."""
     t0 = takeoff_ns if takeoff_ns is not None else (truth.t_ns[0] if truth.t_ns else 0)
     true_map = (world_to_map_xyz(np.array(truth.xyz), truth.takeoff_xy, truth.takeoff_yaw)
                 if truth.xyz else np.zeros((0, 3)))
@@ -203,10 +226,10 @@ def write_trajectory_csv(truth: TruthLog, takeoff_ns: int | None, path: Path,
         if ablation:
             f.write(f"# ABLATION: {ablation}\n")
         f.write("t_s,true_x,true_y,true_z,est_x,est_y,est_z,state\n")
-        for t, xyz, est, st in zip(truth.t_ns, true_map, truth.est, truth.states, strict=True):
+        for k, (t, est, st) in enumerate(zip(truth.t_ns, truth.est, truth.states, strict=True)):
             e = ",,," if est is None else ",".join(f"{v:.4f}" for v in est[:3]) + ","
-            f.write(f"{(t - t0) * 1e-9:.3f},{xyz[0]:.4f},{xyz[1]:.4f},{xyz[2]:.4f},"
-                    f"{e}{st or ''}\n")
+            xyz = ",,," if not len(true_map) else ",".join(f"{v:.4f}" for v in true_map[k]) + ","
+            f.write(f"{(t - t0) * 1e-9:.3f},{xyz}{e}{st or ''}\n")
     tmp.replace(path)
 
 

@@ -47,6 +47,7 @@ from monoexplore.messages import (
     Header,
     Image,
     Navdata,
+    OccupancyGrid,
     Path,
     PointCloud,
     PoseStamped,
@@ -657,6 +658,16 @@ class ExplorationNode:
             self.planner.mark_looked(float(e.detail["x"]), float(e.detail["y"]),
                                      float(e.detail["yaw"]))
 
+    def publish_map(self, header: Header | None = None) -> OccupancyGrid:
+        """The occupancy and visited grids on the bus (the occupancy grid returned): after
+        each decision, at each coverage sample and once at landing, so that a recording
+        scores without the process (``monoexplore score``)."""
+        h = header or Header(0, self.bus.clock.now_ns(), "map")
+        grid = self.planner.occupancy_msg(h)
+        self.bus.publish("/map/occupancy", grid)
+        self.bus.publish("/map/visited", self.planner.visited_msg(h))
+        return grid
+
     def _on_strategy(self, s: Strategy) -> None:
         if s.drone_state is DroneState.DRONE_AVOIDING:
             self.planner.tracking_lost(s.x, s.y)
@@ -674,8 +685,7 @@ class ExplorationNode:
         d = self.planner.last_decision
         self.decisions.append((s.header.seq, decision_record(answer, d.kind.value)))
         h = Header(s.header.seq, self.bus.clock.now_ns(), "map")
-        self.bus.publish("/map/occupancy", self.planner.occupancy_msg(h))
-        self.bus.publish("/map/visited", self.planner.visited_msg(h))
+        self.publish_map(h)
         if d.kind is DecisionKind.NONE:
             self.bus.publish("/events", event(self.bus, NOTHING_TO_EXPLORE, {
                 "request_seq": s.header.seq,

@@ -12,8 +12,9 @@ import dataclasses
 import signal
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -223,8 +224,8 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
         if mission.comm.takeoff_ns is not None and t >= next_grid:
             next_grid += m.coverage_sample_s
             h = Header(0, mission.now_ns, "map")
-            with mission.profile.stage("evaluation"):
-                mission.grids.append((t, mission.planner.occupancy_msg(h)))
+            with mission.profile.stage("evaluation"):  # recorded too: `score` reads them
+                mission.grids.append((t, mission.exploration.publish_map(h)))
         if progress and time.perf_counter() - last_print > 0.5:
             last_print = time.perf_counter()
             _progress(mission, wall0)
@@ -240,7 +241,8 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
 def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynamic",
             max_flight_time_s: float | None = None, progress: bool = True,
             config: MissionConfig | None = None, drone: str = "sim",
-            started_s: float | None = None) -> RunReport:
+            started_s: float | None = None,
+            backend_options: Mapping[str, Any] | None = None) -> RunReport:
     """Fly one mission and write report.json, map.png, coverage.png and run.mcap in out_dir.
 
     ``room``: a built-in name, a YAML path or a ``Room`` (a malformed file raises ``RoomError``
@@ -251,7 +253,11 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     the evaluation its ground truth. ``started_s`` (``time.perf_counter()``; default: now) is
     when the command started: ``wall_time_s`` / ``realtime_factor`` count from it to the
     report written (start-up and scoring included); ``flight_realtime_factor`` is the flight
-    loop's alone.
+    loop's alone. ``backend_options``: the backend's (a hardware drone's ports, camera).
+
+    A hardware ``drone`` has no ground truth: ``room`` (or None) is then only the floor plan
+    its map is scored against after landing (``scoring`` ``floor_plan``; ``none`` without a
+    room), the drone having taken off at the room's start; it never reaches the mission.
     """
     t_start = time.perf_counter() if started_s is None else float(started_s)
     from monoexplore.backends import open_backend
@@ -260,25 +266,29 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     from monoexplore.world.room import Room
 
     cfg = configure(config, strategy, max_flight_time_s)
-    room_obj = room if isinstance(room, Room) else load_room(room)
+    room_obj = (room if isinstance(room, Room) or room is None else load_room(room))
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"run folder {out}: cannot create it ({exc.strerror or exc})") from None
     # sim: frames rendered in a worker process, pipelined with the loop (same images)
-    backend = open_backend(drone, room_obj, seed, render_worker=True)
-    if backend.truth is None:
-        backend.close()
-        raise ConfigError(f"--drone {drone}: explore scores a run against the simulator's "
-                          "ground truth; fly hardware from the station")
+    if room_obj is None and drone.partition(":")[0] == "sim":
+        raise ConfigError("the simulator needs a room (--room)")
+    room_name = room_obj.name if room_obj is not None else "unknown"
+    backend = open_backend(drone, room_obj, seed, render_worker=True,
+                           **dict(backend_options or {}))
     try:
         mission = Mission(backend.drone, cfg, fault_hooks=backend.fault_hooks,
                           capabilities=backend.capabilities)
     except BaseException:  # nothing flew: free the backend (its render worker) and say why
         backend.close()
         raise
-    truth = TruthLog(backend.truth)
+    if backend.truth is not None:
+        truth = TruthLog(backend.truth)
+    else:  # hardware: no truth while flying; the room file (if any) only for the score
+        start = room_obj.start if room_obj is not None else None
+        truth = TruthLog(None, start.position if start else (0.0, 0.0), start.yaw if start else 0.0)
     wall0 = time.perf_counter()
     wall, failure = 0.0, None
     record: RunRecord | None = None
@@ -286,8 +296,11 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     stage_cpu: dict[str, float] | None = None
     config_yaml = mission_config_yaml(cfg)
     atomic_write(out / "config.yaml", config_yaml)  # what replay and a re-run use
-    meta = {"room": room_obj.name, "seed": str(seed), "strategy": strategy,
+    meta = {"room": room_name, "seed": str(seed), "strategy": strategy,
             "config_yaml": config_yaml}
+    unix0 = getattr(backend.drone.clock, "unix_at_zero_s", None)
+    if unix0 is not None:  # a wall clock: `monoexplore score --truth LOG` aligns on it
+        meta["clock_unix_at_zero_s"] = f"{unix0:.6f}"
 
     def score(run: RunRecord) -> RunReport:
         run = dataclasses.replace(run, peak_rss_mb=peak_rss_mb())
@@ -306,6 +319,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
             rec.add_attachment("camera_info.yaml", info.encode(), "application/yaml", 0)
             try:
                 fly(mission, stop, truth, progress, wall0)
+                mission.exploration.publish_map()  # the map at landing, in the recording
                 with contextlib.suppress(Exception):  # a measurement: never fails the run
                     stage_cpu = mission.stage_cpu_ms_per_s()  # recorder thread still alive
             except Exception:
@@ -315,14 +329,14 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
                 wall = time.perf_counter() - wall0
                 if failure is None and mission.comm.sm.state is not MissionState.LANDED:
                     failure = _emergency_landing(mission)
-        record = _record(mission, room_obj.name, seed, strategy, wall)
+        record = _record(mission, room_name, seed, strategy, wall)
         record = dataclasses.replace(record, stage_cpu_ms_per_s=stage_cpu, faults=tuple(
             f.describe() for f in cfg.faults.scheduled()), workers=_workers(mission, backend))
     except BaseException as exc:
         error = exc
         if failure is not None:  # still leave a report (outcome aborted) behind
             with contextlib.suppress(Exception):
-                record = _record(mission, room_obj.name, seed, strategy, wall)
+                record = _record(mission, room_name, seed, strategy, wall)
     finally:
         mission.close()
         backend.close()

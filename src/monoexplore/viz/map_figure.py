@@ -150,8 +150,20 @@ def _legend_handles(has_visited: bool, has_est: bool, has_targets: bool) -> list
     return h
 
 
-def _view_limits(ax: Axes, room: Room, T: np.ndarray, paths: list[np.ndarray]) -> None:
-    pts = np.vstack([apply_transform(T, np.asarray(room.outline, dtype=float)), *paths])
+def _view_limits(ax: Axes, room: Room | None, T: np.ndarray, paths: list[np.ndarray],
+                 grid: OccupancyGrid | None = None) -> None:
+    """The room's outline and the paths in view; without a room, the map's known cells."""
+    parts = list(paths)
+    if room is not None:
+        parts.append(apply_transform(T, np.asarray(room.outline, dtype=float)))
+    elif grid is not None:
+        known = np.flatnonzero(np.asarray(grid.data) >= 0)
+        if known.size:
+            iy, ix = np.divmod(known, grid.width)
+            parts.append(np.column_stack([grid.origin_xy[0] + (ix + 0.5) * grid.resolution_m,
+                                          grid.origin_xy[1] + (iy + 0.5) * grid.resolution_m]))
+    parts = [q for q in parts if len(q)] or [np.zeros((1, 2))]
+    pts = np.vstack(parts)
     lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -164,7 +176,7 @@ def save_figure(fig: Figure, out_png: str | Path, dpi: int = 110) -> Path:
 
 
 def save_map_figure(
-    room: Room,
+    room: Room | None,
     grid: OccupancyGrid,
     path_xy_map: np.ndarray,
     takeoff_xy: tuple[float, float],
@@ -197,8 +209,10 @@ def save_map_figure(
     draw_grid(ax, grid, cfg)
     if visited is not None:
         draw_visited(ax, visited)
-    draw_floorplan_map(ax, room, T, cfg.z_min_m)
-    ax.plot(path[:, 0], path[:, 1], "-", color="tab:blue", lw=1.6, zorder=4)
+    if room is not None:  # a hardware flight without a room file: the map alone
+        draw_floorplan_map(ax, room, T, cfg.z_min_m)
+    if len(path):
+        ax.plot(path[:, 0], path[:, 1], "-", color="tab:blue", lw=1.6, zorder=4)
     if est is not None and len(est):
         ax.plot(est[:, 0], est[:, 1], "--", color="tab:purple", lw=1.2, zorder=4)
     if tgt is not None and len(tgt):
@@ -208,7 +222,7 @@ def save_map_figure(
     ax.plot(0.0, 0.0, "^", color="tab:green", ms=11, mec="k", zorder=6)
     ax.annotate("", xy=(0.6, 0.0), xytext=(0.0, 0.0), zorder=6,
                 arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2})  # fmt: skip
-    _view_limits(ax, room, T, [path] + ([est] if est is not None else []))
+    _view_limits(ax, room, T, [path] + ([est] if est is not None else []), grid)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m] (map: take-off heading)")
     ax.set_ylabel("y [m] (map)")

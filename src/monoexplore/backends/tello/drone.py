@@ -212,7 +212,8 @@ class TelloDrone(WallClockDrone):
                 sticks = (0, 0, 0, 0)
                 if airborne and silent_s > cfg.land_after_s and time.monotonic() > next_land:
                     next_land = time.monotonic() + 1.0
-                    log.warning("tello: link lost for %.1f s: landing", silent_s)
+                    (log.debug if self._blind_landing else log.warning)(  # resent each second
+                        "tello: link lost for %.1f s: landing", silent_s)
                     self._event("link_lost_landing")
                     self.client.send_nowait("land")
                     with self._lock:
