@@ -493,3 +493,33 @@ def test_a_rejected_alignment_puts_the_pose_back_where_the_drone_held() -> None:
     assert "alignment_rejected" in names and "slam_reset" in names
     assert fusion.relocated[0] == (0.5, -0.3, "alignment_rejected")
     assert comm.sm.state is MissionState.SCALE_RECOVERY  # excites again on a fresh map
+
+
+def test_a_tracking_loss_recovery_holds_its_hover_on_navdata_odometry() -> None:
+    """Issue 14 (wind_drift, gen-1001): the emergency recovery's HOVER and WAIT phases hold
+    x, y where the phase began on the navdata odometry, not the firmware's hover alone (which
+    a steady drift slid into a wall). Lost tracking: the recovery hovers; a drift of 0.3 m/s
+    forward for 0.8 s is answered by tilting back."""
+    from monoexplore.control import Waypoint
+    from monoexplore.mission.emergency import RecoveryPhase
+
+    clock, bus, comm, fusion, states = _comm()
+    _run(clock, bus, comm, 1.0)
+    t = clock.now_ns()
+    comm._fire(MissionEvent.TRACKING_LOST, t)  # -> PTAM_TRACKING_LOST -> RECOVERING
+    assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
+    for k in range(1, 161):  # 0.8 s at 200 Hz (the hover is 1 s), drifting at 0.3 m/s
+        t += 5 * MS
+        clock.set_ns(t)
+        bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0.3, 0, 0,
+                                              1.2, 90.0, FlightState.HOVERING))
+        if k % 4 == 0:  # the camera still streams, the SLAM is lost on it
+            bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
+            _good_frames(bus, t, "lost")
+            comm.tick(t)
+    assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING, states
+    assert comm.recovery.phase is RecoveryPhase.HOVER
+    assert comm.control._hover_xy and comm.control.pid.target == Waypoint(
+        *fstate().position, 0.0)  # held where the hover began
+    cmd = comm.control.tick(t)
+    assert cmd.linear_x < -0.1  # back, against the drift: not CmdVel() (the firmware's hover)

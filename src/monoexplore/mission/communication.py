@@ -114,6 +114,7 @@ class CommunicationNode:
         self.cruise_z: float | None = None  # set after autoInit: every task flies at it
         self.odometry_m = 0.0  # navdata ground-speed path length (a sensor, not the EKF)
         self._odom_at_loss = 0.0
+        self._recovery_hold: Waypoint | None = None  # HOVER / WAIT of a recovery: held here
         self._nav_t: int | None = None
         self.auto_start, self._auto_sent = auto_start, False
         self.took_off = self.started = False  # operator commands TAKEOFF / START accepted
@@ -282,6 +283,7 @@ class CommunicationNode:
         elif state is _S.PTAM_TRACKING_RECOVERING:
             self._odom_at_loss = self.odometry_m
             self._loss_map_id = self._map_id
+            self._recovery_hold = None
             st = self.fusion.current(now_ns)
             self.recovery.start(now_ns, st.position, st.yaw)
         elif state is _S.SCALE_RECOVERY:
@@ -675,8 +677,16 @@ class CommunicationNode:
         elif self.recovery.phase is RecoveryPhase.FAILED:
             self._reinit_or(_E.RECOVERY_FAILED, now_ns)
         elif wp is None:
-            self.control.hover()
+            # HOVER and WAIT (ours, issue 14): held where the phase began on the navdata
+            # odometry, not the firmware's hover alone: under a steady drift (0.3 m/s2) the
+            # firmware hover slid 2 m into a wall over a 25 s recovery, 10 contacts
+            # (wind_drift gen-1001, fault matrix on 78eb6be) -- the lesson of the scale
+            # recovery's hold (ControlNode.hold's hover_xy)
+            if self._recovery_hold is None:
+                self._recovery_hold = Waypoint(*st.position, st.yaw)
+            self.control.hold(self._recovery_hold, now_ns, hover_xy=True)
         else:
+            self._recovery_hold = None
             self.control.hold(wp, now_ns)
 
     def _rescaling(self, now_ns: int) -> None:
