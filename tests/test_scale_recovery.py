@@ -503,7 +503,7 @@ def test_a_tracking_loss_recovery_holds_its_hover_on_navdata_odometry() -> None:
     from monoexplore.control import Waypoint
     from monoexplore.mission.emergency import RecoveryPhase
 
-    clock, bus, comm, fusion, states = _comm()
+    clock, bus, comm, _fusion, states = _comm()
     _run(clock, bus, comm, 1.0)
     t = clock.now_ns()
     comm._fire(MissionEvent.TRACKING_LOST, t)  # -> PTAM_TRACKING_LOST -> RECOVERING
