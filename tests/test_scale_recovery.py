@@ -495,11 +495,13 @@ def test_a_rejected_alignment_puts_the_pose_back_where_the_drone_held() -> None:
     assert comm.sm.state is MissionState.SCALE_RECOVERY  # excites again on a fresh map
 
 
-def test_a_tracking_loss_recovery_holds_its_hover_on_navdata_odometry() -> None:
-    """Issue 14 (wind_drift, gen-1001): the emergency recovery's HOVER and WAIT phases hold
-    x, y where the phase began on the navdata odometry, not the firmware's hover alone (which
-    a steady drift slid into a wall). Lost tracking: the recovery hovers; a drift of 0.3 m/s
-    forward for 0.8 s is answered by tilting back."""
+def test_a_tracking_loss_recovery_waits_on_navdata_odometry() -> None:
+    """Issue 14 (wind_drift, gen-1001): the emergency recovery's WAIT (at a candidate, for
+    relocalisation) holds x, y where it began on the navdata odometry, not the firmware's
+    hover alone (which a steady drift slid into a wall); its first HOVER stays the thesis's
+    sudden hover (the firmware brakes hardest). Lost tracking with no good pose remembered:
+    HOVER 1 s (zero sticks), FLY to where it was lost (there already), WAIT; a drift of
+    0.3 m/s forward is answered by tilting back."""
     from monoexplore.control import Waypoint
     from monoexplore.mission.emergency import RecoveryPhase
 
@@ -508,7 +510,8 @@ def test_a_tracking_loss_recovery_holds_its_hover_on_navdata_odometry() -> None:
     t = clock.now_ns()
     comm._fire(MissionEvent.TRACKING_LOST, t)  # -> PTAM_TRACKING_LOST -> RECOVERING
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
-    for k in range(1, 161):  # 0.8 s at 200 Hz (the hover is 1 s), drifting at 0.3 m/s
+    seen: dict[RecoveryPhase, list[CmdVel]] = {}
+    for k in range(1, 361):  # 1.8 s at 200 Hz, drifting forward at 0.3 m/s
         t += 5 * MS
         clock.set_ns(t)
         bus.publish("/drone/navdata", Navdata(Header(0, t, "base_link"), 0, 0, 0, 0.3, 0, 0,
@@ -517,9 +520,10 @@ def test_a_tracking_loss_recovery_holds_its_hover_on_navdata_odometry() -> None:
             bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
             _good_frames(bus, t, "lost")
             comm.tick(t)
+            seen.setdefault(comm.recovery.phase, []).append(comm.control.tick(t))
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING, states
-    assert comm.recovery.phase is RecoveryPhase.HOVER
+    assert all(c == CmdVel() for c in seen[RecoveryPhase.HOVER][1:])  # the firmware's hover
+    assert comm.recovery.phase is RecoveryPhase.WAIT
     assert comm.control._hover_xy and comm.control.pid.target == Waypoint(
-        *fstate().position, 0.0)  # held where the hover began
-    cmd = comm.control.tick(t)
-    assert cmd.linear_x < -0.1  # back, against the drift: not CmdVel() (the firmware's hover)
+        *fstate().position, 0.0)  # held where the wait began
+    assert seen[RecoveryPhase.WAIT][-1].linear_x < -0.1  # back, against the drift

@@ -676,15 +676,18 @@ class CommunicationNode:
             self._fire(_E.TRACKING_REGAINED, now_ns)
         elif self.recovery.phase is RecoveryPhase.FAILED:
             self._reinit_or(_E.RECOVERY_FAILED, now_ns)
-        elif wp is None:
-            # HOVER and WAIT (ours, issue 14): held where the phase began on the navdata
-            # odometry, not the firmware's hover alone: under a steady drift (0.3 m/s2) the
-            # firmware hover slid 2 m into a wall over a 25 s recovery, 10 contacts
-            # (wind_drift gen-1001, fault matrix on 78eb6be) -- the lesson of the scale
-            # recovery's hold (ControlNode.hold's hover_xy)
+        elif self.recovery.phase is RecoveryPhase.WAIT:
+            # (ours, issue 14) held where the wait began on the navdata odometry, not the
+            # firmware's hover alone: under a steady drift (0.3 m/s2) the firmware hover slid
+            # 2 m into a wall over a 25 s recovery, 10 contacts (wind_drift gen-1001, fault
+            # matrix on 78eb6be) -- the lesson of the scale recovery's hold (hover_xy)
             if self._recovery_hold is None:
                 self._recovery_hold = Waypoint(*st.position, st.yaw)
             self.control.hold(self._recovery_hold, now_ns, hover_xy=True)
+        elif wp is None:  # HOVER: the thesis's sudden hover, the firmware braking with its
+            # whole tilt (an odometry hold there brakes with the PID's damping: a drone lost
+            # while flying at an obstacle touched it 0.7 s later, airlab, fix validation)
+            self.control.hover()
         else:
             self._recovery_hold = None
             self.control.hold(wp, now_ns)
