@@ -162,3 +162,32 @@ def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion
     assert delay_ms(None) == 0.0  # the simulator (no capabilities, or simulated ones)
     off = dataclasses.replace(MissionConfig(inline_mapper=True), fusion_from_backend=False)
     assert delay_ms(ardrone_capabilities(), off) == 0.0  # the file's filter, as given
+
+
+def test_on_a_wall_clock_the_loop_never_waits_for_the_mapper():
+    """Issue 15: the SLAM node's wait for a lagging mapper is the lockstep simulator's (its
+    clock stops meanwhile); on a hardware backend it stopped the control loop for 2.6 s after
+    a map reset (Tello emulator, navdata stale, landed). Hardware: no wait; sim: the bound."""
+    from monoexplore.backends.registry import ardrone_capabilities, tello_capabilities
+    from monoexplore.mission.config import MissionConfig
+
+    class _Stub:
+        clock = SimClock()
+        camera = ardrone_front_camera()
+
+        def spin(self, duration_ns):
+            return []
+
+        def send(self, cmd):
+            pass
+
+    def lag(caps):
+        m = Mission(_Stub(), MissionConfig(inline_mapper=True), auto_start=False,
+                    capabilities=caps)
+        try:
+            return m.slam_node.max_lag_ns
+        finally:
+            m.slam.close()
+
+    assert lag(tello_capabilities()) is None and lag(ardrone_capabilities()) is None
+    assert lag(None) == MissionConfig().mission.max_mapping_lag_ms * 1_000_000

@@ -69,9 +69,9 @@ class MissionParams:
     view_period_ms: int = 200  # free-space ray casting from the pose at 5 Hz
     cloud_period_ms: int = 1000  # map points to the planner at most once a second
     # (ours) the threaded mapper may lag the simulated clock by at most this much: a keyframe
-    # still waiting after it makes the SLAM node wait for the mapper. On hardware the clock
-    # never waits, so a mapper that keeps up in real time has this much slack; in lockstep
-    # it stops a loaded machine (or a faster-than-real-time loop) from starving the mapper.
+    # still waiting after it makes the SLAM node wait for the mapper. In lockstep it stops a
+    # loaded machine (or a faster-than-real-time loop) from starving the mapper. On hardware
+    # (a wall clock) the node never waits: waiting there stops the control loop itself.
     max_mapping_lag_ms: int = 500
     battery_reserve_pct: float = 20.0  # land at this battery level (outcome "battery")
     max_flight_time_s: float | None = None  # land after this (outcome "time_limit")

@@ -77,8 +77,14 @@ class Mission:
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
         self.drone_node = DroneNode(self.bus, drone, config.faults, fault_hooks)
         self.blank_view = BlankViewNode(self.bus, config.blank_view)
+        # (issue 15) on a wall clock (a hardware backend) the loop never waits for the
+        # mapper: the wait is the lockstep simulator's, whose clock stops while it waits; on
+        # hardware it stopped the whole loop -- control, navdata, staleness -- for 2.6 s
+        # after a map reset, and the mission landed on "navdata stale" (Tello emulator)
+        lockstep = getattr(capabilities, "simulated", True)
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
-                                  m.max_mapping_lag_ms * _MS, m.view_period_ms * _MS)
+                                  m.max_mapping_lag_ms * _MS if lockstep else None,
+                                  m.view_period_ms * _MS)
         fusion_cfg = config.fusion
         if (capabilities is not None and not getattr(capabilities, "simulated", True)
                 and config.fusion_from_backend):
