@@ -5,13 +5,14 @@ maths, the static server -- and a slow client that reads nothing (timing + memor
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
 
 import numpy as np
 import pytest
 
+from monoexplore.bench.station_clients import churning_viewers as _churning_viewers
+from monoexplore.bench.station_clients import stalled_client as _stalled_client
 from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController
@@ -351,16 +352,6 @@ class SynthSession:
         pass
 
 
-def _stalled_client(port: int) -> socket.socket:
-    """Completes the WebSocket handshake, then never reads a byte (tiny receive buffer)."""
-    s = socket.socket()
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    s.connect(("127.0.0.1", port))
-    s.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-              b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
-    return s
-
-
 def test_a_client_that_reads_nothing_does_not_slow_the_loop_or_grow_memory():
     """Bound (docs/station.md): the loop's tick stays within 2 ms (median) of the run without
     the client; the server holds at most write_limit + one payload for the stalled client."""
@@ -483,36 +474,6 @@ def test_station_refuses_a_bad_config_before_serving(tmp_path, capsys):
     assert main(["station", "--config", str(bad), "--out", str(tmp_path / "run")]) == 2
     assert "unknown config key(s): station" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
-
-
-def _churning_viewers(port: int, n: int, stop: threading.Event, tries: list[str]) -> None:
-    """``n`` viewers in a loop: connect (no token, or a wrong one), read the hello and a few
-    payloads, try to command, drop the connection; again until ``stop``."""
-    from websockets.sync.client import connect
-
-    def viewer(k: int) -> None:
-        j = 0
-        while not stop.is_set():
-            j += 1
-            q = "" if (k + j) % 2 else "?token=wrong-token"
-            try:
-                with connect(f"ws://127.0.0.1:{port}/ws{q}", open_timeout=5,
-                             close_timeout=1) as ws:
-                    hello = json.loads(ws.recv(timeout=5))
-                    tries.append(hello["role"])
-                    for _ in range(3):
-                        ws.recv(timeout=5)
-                    ws.send(json.dumps({"type": "command", "command": "takeoff",
-                                        "token": "wrong-token"}))
-            except Exception as exc:  # a refused or timed-out connection counts as such
-                tries.append(f"error: {type(exc).__name__}")
-
-    threads = [threading.Thread(target=viewer, args=(k,), daemon=True) for k in range(n)]
-    for t in threads:
-        t.start()
-    stop.wait()
-    for t in threads:
-        t.join(10)
 
 
 def test_twenty_churning_viewers_and_a_stalled_one_never_slow_the_loop_or_command():

@@ -598,6 +598,23 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--max-flight-time", type=float, default=120.0, metavar="T")
     b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     b.set_defaults(func=cmd_bench_faults)
+
+    b = bsub.add_parser("station-load", help="the ground station under load beside a live "
+                        "simulated mission: churning viewers + a stalled client vs none "
+                        "(issue 14)")
+    b.add_argument("--room", default="airlab", help=room_help)
+    b.add_argument("--seed", type=_nonnegative_int, default=1)
+    b.add_argument("--seconds", type=_positive_float, default=60.0,
+                   help="flight time measured in each of the two missions")
+    b.add_argument("--viewers", type=_positive_int, default=20,
+                   help="churning viewers in the loaded mission (plus one stalled client)")
+    b.add_argument("--viewer-pause", type=float, default=0.0, metavar="S",
+                   help="each viewer waits S seconds between two sessions (default 0: they "
+                   "reconnect at once, as fast as they can)")
+    b.add_argument("--json", required=True, help="write the result here")
+    b.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
+    b.set_defaults(func=cmd_bench_station_load)
     return p
 
 
@@ -623,6 +640,27 @@ def cmd_bench_faults(args: argparse.Namespace) -> int:
     for r in bad:
         print(f"not clean: {r}", file=sys.stderr)
     return 0 if not bad else 1
+
+
+def cmd_bench_station_load(args: argparse.Namespace) -> int:
+    import math
+
+    from monoexplore.bench.station_load import bench_station_load
+    from monoexplore.errors import ConfigError
+    from monoexplore.mission.config import load_mission_config
+    from monoexplore.world import load_room
+
+    if not (math.isfinite(args.viewer_pause) and args.viewer_pause >= 0):
+        raise ConfigError(f"--viewer-pause must be >= 0 seconds, got {args.viewer_pause}")
+    load_mission_config(args.config)  # before any mission: a bad file flies nothing
+    load_room(args.room)  # an unknown room is refused before the first mission starts
+    result = bench_station_load(args.room, args.seed, args.seconds, args.viewers, args.json,
+                                config_path=args.config, progress=not args.quiet,
+                                viewer_pause_s=args.viewer_pause)
+    table = result.pop("table")
+    _print_json(result)
+    print(table)
+    return 0 if result["bound"]["station_bound_kept"] else 1
 
 
 def _tello_ports(text: str):
