@@ -6,6 +6,7 @@ wrong or no token and drop in a loop, and the operator's one command with the se
 
 from __future__ import annotations
 
+import contextlib
 import json
 import socket
 import threading
@@ -68,9 +69,15 @@ def churning_viewers(port: int, n: int, stop: Any, tries: list[str],
 def viewers_process(port: int, n: int, stop: Any, results: Any, pause_s: float = 0.0) -> None:
     """:func:`churning_viewers` in a process of its own (as browsers are), until ``stop``;
     then puts ``{"tries": {role or error: sessions}, "cpu_s": this process's CPU}`` on the
-    ``results`` queue."""
+    ``results`` queue. The process runs at the lowest CPU priority (``nice 19``): viewers are
+    browsers on other machines, and on a 2-core bench machine their own CPU would otherwise
+    be charged to the mission's tick times; what the mission pays for them (the server's
+    sockets, handshakes, payloads and the refused commands) stays in its own process."""
+    import os
     import resource
 
+    with contextlib.suppress(OSError, AttributeError):
+        os.nice(19)
     tries: list[str] = []
     churning_viewers(port, n, stop, tries, pause_s=pause_s)
     ru = resource.getrusage(resource.RUSAGE_SELF)
