@@ -171,3 +171,26 @@ def test_threaded_mapper_tracks_and_shuts_down(flight) -> None:
         _al, _, err = alignment(res, traj)
         assert np.sqrt(np.mean(err**2)) < 0.02
     assert slam._mapper is not None and slam._mapper._thread is None  # joined
+
+
+def test_a_reset_never_waits_for_the_old_maps_mapper() -> None:
+    """Issue 15: a map reset used to join the mapper's thread, so the tracker's thread -- on
+    hardware the control loop -- waited for its current step (2.6 s through the Tello
+    emulator: the mission landed on stale navdata). The old mapper is stopped and left to
+    end on its own; the new map has its own; close() still waits for both."""
+    import threading
+
+    release = threading.Event()
+    with Slam(ardrone_front_camera(), SlamConfig(ba_worker_process=False),
+              inline_mapper=False) as slam:
+        old = slam._mapper
+        assert old is not None
+        old.core.add_keyframe = lambda kf, abort=None: release.wait(30)  # a long step
+        old._queue.put(object())  # the mapper takes it and is busy until released
+        while not old._busy.is_set():
+            release.wait(0.01)
+        slam.reset()  # returns while the old mapper is still inside its step
+        assert old.running and not release.is_set()
+        assert slam._mapper is not old and slam._mapper.running
+        release.set()
+    assert not old.running and slam._finishing == {}

@@ -22,6 +22,7 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Callable
 
 from monoexplore.slam.bundle_adjust import BAProblem, BAResult, bundle_adjust
@@ -36,6 +37,9 @@ class ProcessBundleAdjuster:
         self.budget = RestartBudget(max_restarts)
         self.in_process = False  # True once every adjustment runs here (no worker left)
         self._proc: subprocess.Popen | None = None
+        # one adjustment at a time: a mapper stopped without waiting (a map reset) may still
+        # be finishing its last, aborted one while the next map's mapper asks for its first
+        self._lock = threading.Lock()
         self._start()
 
     def _start(self) -> bool:
@@ -75,6 +79,12 @@ class ProcessBundleAdjuster:
     def __call__(self, pb: BAProblem, robust_c: float = 4.685, max_nfev: int = 30,
                  should_abort: Callable[[], bool] | None = None,
                  pause: Callable[[], None] | None = None) -> BAResult:
+        with self._lock:
+            return self._adjust(pb, robust_c, max_nfev, should_abort, pause)
+
+    def _adjust(self, pb: BAProblem, robust_c: float, max_nfev: int,
+                should_abort: Callable[[], bool] | None,
+                pause: Callable[[], None] | None) -> BAResult:
         if self._proc is not None and self._proc.poll() is not None:
             self._lost_worker(f"exit code {self._proc.poll()}")
         if self._proc is None:

@@ -109,8 +109,22 @@ class MappingThread:
             self._stop.wait(0.01)
             waited += 0.01
 
-    def stop(self) -> None:
+    def stop(self, wait: bool = True) -> None:
+        """Stop the mapper; ``wait`` False (a map dropped by a reset): do not wait for its
+        current step -- it aborts at its next check and the thread ends on its own -- so that
+        the tracker's thread (on hardware, the control loop) never blocks on it (issue 15: a
+        reset waited 2.6 s and the mission landed on stale navdata)."""
         self._stop.set()
+        if wait:
+            self.join()
+
+    @property
+    def running(self) -> bool:
+        """The thread is still alive (a stopped mapper may be finishing its last step)."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def join(self, timeout_s: float = 10.0) -> None:
+        """Wait for a stopped mapper's thread to end."""
         if self._thread is not None:
-            self._thread.join(timeout=10.0)
+            self._thread.join(timeout=timeout_s)
             self._thread = None

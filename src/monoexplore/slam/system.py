@@ -72,6 +72,7 @@ class Slam:
         use_worker = not inline_mapper and self.config.ba_worker_process
         self._ba = ProcessBundleAdjuster() if use_worker else None
         self._mapper: MappingThread | None = None
+        self._finishing: dict[int, MappingThread] = {}  # stopped, unwaited: by id(core)
         self._last_stamp: int | None = None
         self.reset()
 
@@ -107,8 +108,13 @@ class Slam:
 
     def _switch(self, slot: MapSlot) -> None:
         """Run the mapper on ``slot`` (the atlas's active map) and restart the tracker state."""
-        if self._mapper is not None:
-            self._mapper.stop()
+        if self._mapper is not None:  # the old map's mapper ends on its own, unwaited
+            self._mapper.stop(wait=False)
+            self._finishing[id(self._mapper.core)] = self._mapper
+        self._finishing = {k: m for k, m in self._finishing.items() if m.running}
+        again = self._finishing.pop(id(slot.core), None)
+        if again is not None:  # back on a map whose last mapper may still be ending: one
+            again.join()  # mapper per map (rare: a relocalisation within its last step)
         self._mapper = MappingThread(slot.core, self.inline_mapper, self._ba)
         self.initialiser.reset()
         self._T: np.ndarray | None = None  # last good T_cw
@@ -122,6 +128,9 @@ class Slam:
         """Stop the mapping thread and the adjustment worker (also on ``with`` exit)."""
         if self._mapper is not None:
             self._mapper.stop()
+        for m in self._finishing.values():
+            m.join()
+        self._finishing.clear()
         if self._ba is not None:
             self._ba.close()
 
