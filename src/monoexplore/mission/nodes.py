@@ -16,7 +16,9 @@ simulation clock); the SLAM mapper is the one real thread (PTAM's), unless ``inl
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
+import threading
 import time
 from collections import deque
 
@@ -56,6 +58,8 @@ from monoexplore.messages import (
 from monoexplore.mission.config import FaultConfig
 from monoexplore.mission.scale_recovery import scale_trusted
 from monoexplore.slam import Slam, SlamState, TrackResult
+
+log = logging.getLogger("monoexplore.mission")
 
 _TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/altimeter"}
 DRONE_COMMAND, SLAM_RESET, NOTHING_TO_EXPLORE = "drone_command", "slam_reset", "nothing_to_explore"
@@ -188,28 +192,56 @@ class FloorViewNode:
 
 
 class SlamNode:
-    """PTAM on /drone/image: the pose (SLAM frame) and a status per frame, the map on change."""
+    """PTAM on /drone/image: the pose (SLAM frame) and a status per frame, the map on change.
+
+    ``threaded`` (a wall clock: a hardware backend) -- the thesis's tracking thread: frames go
+    to a tracker thread of their own (only the newest is kept: a frame the tracker had no
+    time for is skipped and counted), and what it produces is published by the mission's
+    loop at its next tick (:meth:`drain`), so the loop never waits on the SLAM -- through the
+    Tello emulator the first map's creation (two adjustments in the tracker) stopped the
+    loop 3.4 s and the mission landed on stale navdata. Lockstep (the simulator, tests):
+    each frame is tracked inside its publish, deterministically."""
 
     def __init__(self, bus: Bus, slam: Slam, cloud_period_ns: int,
-                 max_mapping_lag_ns: int | None = None, seen_period_ns: int = 200_000_000
-                 ) -> None:
+                 max_mapping_lag_ns: int | None = None, seen_period_ns: int = 200_000_000,
+                 threaded: bool = False) -> None:
         self.bus, self.slam, self.period = bus, slam, cloud_period_ns
         self.seen_period = seen_period_ns
         self._seen_ns = -(10**18)
         self.max_lag_ns = max_mapping_lag_ns
         self.track_ms: list[float] = []
         self.rejected_frames = 0  # frames the SLAM refused (wrong size, stamp out of order)
+        self.skipped_frames = 0  # (threaded) frames replaced by a newer one before tracking
         self.mapper_waits, self.mapper_wait_s = 0, 0.0
         self._backlog_since: int | None = None
         self.last: TrackResult | None = None
         self._map_version, self._map_sent_ns, self._seq = -1, -(10**18), 0
+        self.threaded = threaded
+        self._outbox: deque[tuple[str, object]] = deque()
+        self._cv = threading.Condition()
+        self._pending: Image | None = None
+        self._reset_requested = self._stopping = False
+        self.error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+        if threaded:
+            self._thread = threading.Thread(target=self._run, name="slam-tracker", daemon=True)
+            self._thread.start()
         bus.subscribe("/drone/image", self._on_image)
         bus.subscribe("/events", self._on_event)
 
     def _on_event(self, e: Event) -> None:
-        if e.name == SLAM_RESET:
-            self.slam.reset()
-            self._map_version = -1
+        if e.name != SLAM_RESET:
+            return
+        if self.threaded:  # the tracker thread resets before its next frame
+            with self._cv:
+                self._reset_requested = True
+                self._cv.notify()
+        else:
+            self._reset()
+
+    def _reset(self) -> None:
+        self.slam.reset()
+        self._map_version = -1
 
     def _bound_mapping_lag(self) -> None:
         """Wait for the mapper if a keyframe has waited longer than the lag bound (sim time)."""
@@ -228,7 +260,55 @@ class SlamNode:
             self._backlog_since = None
 
     def _on_image(self, img: Image) -> None:
-        self._bound_mapping_lag()
+        if not self.threaded:
+            self._bound_mapping_lag()
+            for topic, msg in self._track(img):
+                self.bus.publish(topic, msg)
+            return
+        with self._cv:
+            if self._pending is not None:
+                self.skipped_frames += 1
+            self._pending = img
+            self._cv.notify()
+
+    def drain(self) -> None:
+        """(threaded) Publish what the tracker thread produced since the last call, in order;
+        a no-op in lockstep (everything was published with its frame)."""
+        while self._outbox:
+            topic, msg = self._outbox.popleft()
+            self.bus.publish(topic, msg)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not (self._stopping or self._reset_requested or self._pending):
+                    self._cv.wait()
+                if self._stopping:
+                    return
+                reset, self._reset_requested = self._reset_requested, False
+                img, self._pending = self._pending, None
+            try:
+                if reset:
+                    self._reset()
+                if img is not None:
+                    self._outbox.extend(self._track(img))
+            except Exception as exc:  # the loop must go on: no status = tracking lost
+                log.exception("slam tracker thread failed")
+                self.error = exc
+                return
+
+    def close(self) -> None:
+        """Stop the tracker thread (threaded); it finishes the frame it is on."""
+        if self._thread is None:
+            return
+        with self._cv:
+            self._stopping = True
+            self._cv.notify()
+        self._thread.join(timeout=10.0)
+        self._thread = None
+
+    def _track(self, img: Image) -> list[tuple[str, object]]:
+        """Track one frame; the messages it produces, in publish order."""
         t0 = time.perf_counter()
         try:
             r = self.slam.process(img)
@@ -236,34 +316,34 @@ class SlamNode:
             # a stamp out of order): dropped and said, never the end of the mission -- a
             # garbage frame of the wrong size stopped the loop before (bench faults)
             self.rejected_frames += 1
-            self.bus.publish("/events", event(self.bus, FRAME_REJECTED, {
-                "reason": str(exc), "stamp_ns": int(img.header.stamp_ns)}))
-            return
+            return [("/events", event(self.bus, FRAME_REJECTED, {
+                "reason": str(exc), "stamp_ns": int(img.header.stamp_ns)}))]
         self.track_ms.append((time.perf_counter() - t0) * 1e3)
         self.last, self._seq = r, self._seq + 1
+        out: list[tuple[str, object]] = []
         h = Header(self._seq, r.stamp_ns, "slam")
         if r.T_world_cam is not None:
-            self.bus.publish("/slam/pose", pose_from_T(r.T_world_cam, h))
-        self.bus.publish("/slam/status", Event(h, "slam_track", {
+            out.append(("/slam/pose", pose_from_T(r.T_world_cam, h)))
+        out.append(("/slam/status", Event(h, "slam_track", {
             "quality": r.quality.value, "state": r.state.value, "map_id": r.map_id,
             "tracked": r.tracked, "has_pose": r.T_world_cam is not None,
-            "events": [e.value for e in r.events]}))
-        self._publish_seen(r, h)
+            "events": [e.value for e in r.events]})))
+        self._seen(r, h, out)
         now = self.bus.clock.now_ns()
         if r.map_version != self._map_version and now - self._map_sent_ns >= self.period:
             snap = self.slam.map_snapshot()
             self._map_version, self._map_sent_ns = r.map_version, now
-            self.bus.publish("/slam/map", PointCloud(h, snap.points.astype(float),
-                                                     snap.n_obs.astype(np.int32)))
+            out.append(("/slam/map", PointCloud(h, snap.points.astype(float),
+                                                snap.n_obs.astype(np.int32))))
+        return out
 
-
-    def _publish_seen(self, r: TrackResult, h: Header) -> None:
+    def _seen(self, r: TrackResult, h: Header, out: list[tuple[str, object]]) -> None:
         """The points measured in a good frame (lines of sight), at most every seen period."""
         if (r.quality.value != "good" or r.seen_xyz is None or len(r.seen_xyz) == 0
                 or r.T_world_cam is None or r.stamp_ns - self._seen_ns < self.seen_period):
             return
         self._seen_ns = r.stamp_ns
-        self.bus.publish("/slam/seen", PointCloud(h, np.asarray(r.seen_xyz, dtype=float)))
+        out.append(("/slam/seen", PointCloud(h, np.asarray(r.seen_xyz, dtype=float))))
 
 
 class FusionNode:

@@ -82,9 +82,10 @@ class Mission:
         # hardware it stopped the whole loop -- control, navdata, staleness -- for 2.6 s
         # after a map reset, and the mission landed on "navdata stale" (Tello emulator)
         lockstep = getattr(capabilities, "simulated", True)
+        # ... and the SLAM tracks in a thread of its own, its output published at each tick
         self.slam_node = SlamNode(self.bus, self.slam, m.cloud_period_ms * _MS,
                                   m.max_mapping_lag_ms * _MS if lockstep else None,
-                                  m.view_period_ms * _MS)
+                                  m.view_period_ms * _MS, threaded=not lockstep)
         fusion_cfg = config.fusion
         if (capabilities is not None and not getattr(capabilities, "simulated", True)
                 and config.fusion_from_backend):
@@ -136,6 +137,7 @@ class Mission:
             self._profiling = True
         with p.stage("physics_sensors"):  # minus the callbacks its publishes run
             self.drone_node.step(self.config.mission.control_period_ms * _MS)
+        self.slam_node.drain()  # (wall clock) the tracker thread's output; lockstep: nothing
         now = self.now_ns
         with p.stage("fusion"):
             self.fusion.tick(now)
@@ -156,6 +158,7 @@ class Mission:
         return None if st.mode.value == "uninitialised" else st.position.copy()
 
     def close(self) -> None:
+        self.slam_node.close()
         self.slam.close()
 
 
