@@ -3,6 +3,7 @@ trajectory, on a scripted recording whose answers are known exactly."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -169,3 +170,14 @@ def test_the_scored_report_never_replaces_the_runs_own(tmp_path):
     run = _run(tmp_path)
     with pytest.raises(EvaluationError, match="must not be the run folder"):
         score_run(run, _room(), out_dir=run)
+
+
+def test_the_curve_is_thinned_without_a_gap_the_recording_did_not_have():
+    from monoexplore.mission.score import _thin
+
+    pts = [(0.99 * k, 0.01 * k) for k in range(21)] + [(35.0, 0.5)]  # ~1 s, then 15 s
+    out = _thin(pts, 5.0)
+    gaps = [b[0] - a[0] for a, b in itertools.pairwise(out)]
+    assert out[0] == pts[0] and out[-1] == pts[-1]
+    assert max(gaps[:-1]) <= 5.0 and gaps[-1] > 14.0  # the recording's own gap is kept
+    assert len(out) <= 7

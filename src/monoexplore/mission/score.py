@@ -227,9 +227,12 @@ def score_run(run_dir: str | Path, room: Room, truth_path: str | Path | None = N
 
 
 def _thin(curve: list[tuple[float, float]], every_s: float) -> list[tuple[float, float]]:
-    """One point per ``every_s`` of flight (DESIGN §4 asks for one per 10 s at least)."""
+    """Fewer points, never a gap over ``every_s`` that the recording did not have: a point is
+    kept when skipping it would leave more than ``every_s`` to the next (DESIGN §4 asks for
+    one per 10 s at least)."""
     out: list[tuple[float, float]] = []
-    for t, c in curve:
-        if not out or t - out[-1][0] >= every_s:
+    for k, (t, c) in enumerate(curve):
+        last = k == len(curve) - 1
+        if not out or last or curve[k + 1][0] - out[-1][0] > every_s:
             out.append((t, c))
     return out
