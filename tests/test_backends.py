@@ -124,6 +124,19 @@ def test_sensor_topics_take_their_rates_from_the_declared_capabilities() -> None
     assert watch.status(at).ok and not old.status(at).alive
 
 
+class _StubDrone:
+    """A Drone that never flies: the mission's wiring is what is tested."""
+
+    clock = SimClock()
+    camera = ardrone_front_camera()
+
+    def spin(self, duration_ns):
+        return []
+
+    def send(self, cmd):
+        pass
+
+
 def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion_model():
     """Issue 12: the simulator's identified filter (0 ms control delay, its fitted motion
     model) is the simulator's; on a hardware backend the filter takes the declared control
@@ -140,19 +153,9 @@ def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion
     assert hw.delay.control_delay_ms == pytest.approx(100.0) and hw.motion == MotionModelParams()
     assert hw.t_body_cam_m == base.t_body_cam_m and hw.noise == base.noise
 
-    class _Stub:  # a Drone that never flies: the wiring is what is tested
-        clock = SimClock()
-        camera = ardrone_front_camera()
-
-        def spin(self, duration_ns):
-            return []
-
-        def send(self, cmd):
-            pass
-
     def delay_ms(caps, cfg=None):
         cfg = cfg or MissionConfig(inline_mapper=True)
-        m = Mission(_Stub(), cfg, auto_start=False, capabilities=caps)
+        m = Mission(_StubDrone(), cfg, auto_start=False, capabilities=caps)
         try:
             return m.fusion.est.commands.delay_ns / 1e6
         finally:
@@ -171,18 +174,8 @@ def test_on_a_wall_clock_the_loop_never_waits_for_the_mapper():
     from monoexplore.backends.registry import ardrone_capabilities, tello_capabilities
     from monoexplore.mission.config import MissionConfig
 
-    class _Stub:
-        clock = SimClock()
-        camera = ardrone_front_camera()
-
-        def spin(self, duration_ns):
-            return []
-
-        def send(self, cmd):
-            pass
-
     def lag(caps):
-        m = Mission(_Stub(), MissionConfig(inline_mapper=True), auto_start=False,
+        m = Mission(_StubDrone(), MissionConfig(inline_mapper=True), auto_start=False,
                     capabilities=caps)
         try:
             return m.slam_node.max_lag_ns
