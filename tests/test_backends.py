@@ -184,3 +184,27 @@ def test_on_a_wall_clock_the_loop_never_waits_for_the_mapper():
 
     assert lag(tello_capabilities()) is None and lag(ardrone_capabilities()) is None
     assert lag(None) == MissionConfig().mission.max_mapping_lag_ms * 1_000_000
+
+
+def test_ports_and_camera_flags_reach_a_hardware_backend_and_are_refused_for_the_sim(tmp_path):
+    """Issue 15 item 4: `--camera FILE` overrides a backend's default calibration on every
+    flying command (explore, station, drone check); `--ports` sets its ports."""
+    from monoexplore.backends.tello.protocol import TelloPorts
+    from monoexplore.cli import _backend_options, build_parser
+    from monoexplore.errors import ConfigError
+    from monoexplore.geometry.camera import tello_camera
+
+    cam = tello_camera()
+    cam.save_yaml(tmp_path / "camera.yaml")
+    for command in ("explore", "station", "drone"):
+        argv = ([command, "check"] if command == "drone" else [command]) + [
+            "--drone", "tello:127.0.0.1", "--camera", str(tmp_path / "camera.yaml"),
+            "--ports", "18889,18890,21111"]
+        opts = _backend_options(build_parser().parse_args(argv))
+        got = opts["camera"]
+        assert (got.width, got.height, got.fx, got.cx, got.k1) == (
+            cam.width, cam.height, cam.fx, cam.cx, cam.k1)
+        assert opts["tello_config"].ports == TelloPorts(18889, 18890, 21111)
+    with pytest.raises(ConfigError, match="hardware --drone"):
+        _backend_options(build_parser().parse_args(
+            ["explore", "--camera", str(tmp_path / "camera.yaml")]))

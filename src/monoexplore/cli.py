@@ -243,8 +243,9 @@ def cmd_station(args: argparse.Namespace) -> int:
     from monoexplore.station import run_station
 
     mission = load_mission_config(args.config)  # before anything is started
+    options = _backend_options(args)  # a hardware drone's --ports / --camera, checked first
     return run_station(args.room, args.seed, args.host, args.port, args.out, args.replay,
-                       mission_config=mission, drone=args.drone)
+                       mission_config=mission, drone=args.drone, backend_options=options)
 
 
 def _seeds(text: str) -> list[int]:
@@ -471,6 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve a recorded flight with a time slider instead")
     s.add_argument("--config", default=None, metavar="FILE", help=CONFIG_HELP)
     s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
+    hardware_args(s)
     s.set_defaults(func=cmd_station)
 
     s = sub.add_parser("emulate", help="a drone's own protocol in front of the simulator, on "

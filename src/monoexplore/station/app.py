@@ -103,7 +103,8 @@ class StationApp:
 def run_station(room: str = "airlab", seed: int = 1, host: str = "127.0.0.1", port: int = 8765,
                 out: str | Path | None = None, replay: str | Path | None = None,
                 config: StationConfig | None = None,
-                mission_config: MissionConfig | None = None, drone: str = "sim") -> int:
+                mission_config: MissionConfig | None = None, drone: str = "sim",
+                backend_options: dict[str, object] | None = None) -> int:
     """Serve the ground station until Ctrl-C (then land and finish ``run.mcap``);
     ``mission_config`` (``--config FILE``) flies the live mission."""
     import dataclasses
@@ -117,7 +118,8 @@ def run_station(room: str = "airlab", seed: int = 1, host: str = "127.0.0.1", po
         from monoexplore.station.live import LiveSession
 
         out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="station-"))
-        session = LiveSession(room, seed, out_dir, cfg, mission_config, drone=drone)
+        session = LiveSession(room, seed, out_dir, cfg, mission_config, drone=drone,
+                              backend_options=backend_options)
     app = StationApp(session, cfg).start()
     print(f"monoexplore station ({session.mode}): open {app.url}", flush=True)
     print(f"read-only viewers: {app.viewer_url}", flush=True)

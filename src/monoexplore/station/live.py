@@ -44,7 +44,8 @@ class LiveSession:
 
     def __init__(self, room: object, seed: int, out_dir: str | Path,
                  config: StationConfig | None = None,
-                 mission_config: MissionConfig | None = None, drone: str = "sim") -> None:
+                 mission_config: MissionConfig | None = None, drone: str = "sim",
+                 backend_options: dict[str, object] | None = None) -> None:
         from monoexplore.backends import parse_drone_spec
         from monoexplore.world import load_room
         from monoexplore.world.room import Room
@@ -58,6 +59,7 @@ class LiveSession:
         self.seed = seed
         parse_drone_spec(drone)  # an unknown backend is refused before anything starts
         self.drone_spec = drone
+        self.backend_options = dict(backend_options or {})  # a hardware drone's ports, camera
         self._meta = {"room": self.room.name, "seed": str(seed), "strategy":
                       self.mcfg.explore.strategy.value, "station": "live",
                       "config_yaml": self._config_yaml}
@@ -113,7 +115,8 @@ class LiveSession:
     def _build(self) -> None:
         from monoexplore.backends import open_backend
 
-        self.backend = open_backend(self.drone_spec, self.room, self.seed)
+        self.backend = open_backend(self.drone_spec, self.room, self.seed,
+                                    **self.backend_options)
         self.drone = self.backend.drone
         self.mission = Mission(self.drone, self.mcfg, auto_start=False,
                                fault_hooks=self.backend.fault_hooks,
