@@ -549,3 +549,40 @@ def test_the_station_prints_its_tokened_url_at_once_when_stdout_is_not_a_termina
     finally:
         proc.terminate()
         proc.wait(20)
+
+
+def test_refused_commands_reach_the_mission_at_a_bounded_rate(monkeypatch):
+    """Issue 14 item 5: commands without a valid token are logged by the mission one by one
+    only up to ``refused_log_per_s``; beyond it the server refuses them itself (same reply),
+    counts them, and the next one it hands on says how many were not logged. The operator's
+    commands are never limited."""
+    import monoexplore.station.server as server_mod
+    from monoexplore.station.config import StationConfig
+    from monoexplore.station.hub import Hub
+    from monoexplore.station.server import NO_TOKEN, StationServer
+
+    now = [100.0]
+    monkeypatch.setattr(server_mod.time, "monotonic", lambda: now[0])
+    submitted: list[object] = []
+
+    class _Sink:
+        mode = "live"
+
+        def submit(self, req):
+            submitted.append(req)
+            return None
+
+    srv = StationServer(_Sink(), Hub(), "the-token", StationConfig(refused_log_per_s=2.0))
+    wrong = {"type": "command", "command": "takeoff", "token": "wrong"}
+    replies = [srv.on_command(wrong, "viewer", "127.0.0.1:4000") for _ in range(50)]
+    assert all(r == {"type": "reply", "ok": False, "command": "takeoff", "text": NO_TOKEN}
+               for r in replies)  # every viewer gets the same refusal
+    assert len(submitted) == 1 and srv.refused_unlogged == 49  # the first, then the bucket
+    assert all(not r.authorised for r in submitted)
+    ok = srv.on_command({"type": "command", "command": "takeoff"}, "operator", "127.0.0.1:1")
+    assert ok["ok"] and submitted[-1].authorised  # the operator: never limited
+    now[0] += 1.0  # a second later: two more may be logged, the first says what was not
+    srv.on_command(wrong, "viewer", "127.0.0.1:4001")
+    assert submitted[-1].reason == NO_TOKEN + " (+49 more refused by the station, not logged)"
+    srv.on_command(wrong, "viewer", "127.0.0.1:4002")
+    assert submitted[-1].reason == NO_TOKEN and len(submitted) == 4

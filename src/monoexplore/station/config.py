@@ -26,11 +26,16 @@ class StationConfig:
     realtime_factor: float = 1.0  # live: simulated seconds per wall second, at most
     probe_period_s: float = 0.5  # live: mission-thread snapshot of non-bus figures (recorded)
     feature_pose_age_s: float = 0.1  # replay overlay: EKF pose at most this far from the frame
+    # (issue 14) commands without a valid token handed to the mission (logged and recorded
+    # there one by one) at most this many a second; beyond it the server refuses them itself
+    # and the next logged one carries the count -- viewers in a reconnect loop cannot load
+    # the mission's thread (20 of them: ~620 refused commands a second)
+    refused_log_per_s: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("telemetry_hz", "camera_hz", "map_hz", "cloud_hz", "trajectory_spacing_s",
                      "send_period_s", "realtime_factor", "probe_period_s",
-                     "feature_pose_age_s"):
+                     "feature_pose_age_s", "refused_log_per_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"station.{name} must be a positive number, got {v!r}")

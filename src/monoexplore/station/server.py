@@ -14,6 +14,7 @@ import contextlib
 import json
 import logging
 import mimetypes
+import time
 from importlib import resources
 from typing import Any, Protocol
 from urllib.parse import parse_qs, urlparse
@@ -67,6 +68,9 @@ class StationServer:
         self.session, self.hub, self.token, self.cfg = session, hub, token, config
         self.clients: set[ServerConnection] = set()
         self.server: Server | None = None
+        self.refused_unlogged = 0  # refused at the server, over the log rate (all time)
+        self._unlogged_since = 0  # ... since the last one handed to the mission
+        self._refused_budget, self._refused_t = 1.0, time.monotonic()
 
     def process_request(self, conn: ServerConnection, request: Request) -> Response | None:
         path = urlparse(request.path).path
@@ -139,14 +143,34 @@ class StationServer:
             return {"type": "reply", "ok": False,
                     "text": f"unknown command {msg.get('command')!r}"}
         authorised = role == "operator" or token_ok(msg.get("token"), self.token)
-        req = CommandRequest(cmd, CommandSource.STATION, authorised, peer,
-                             "" if authorised else NO_TOKEN)
+        if not authorised and not self._may_log_refusal():  # refused here, counted
+            self.refused_unlogged += 1
+            self._unlogged_since += 1
+            return {"type": "reply", "ok": False, "command": cmd.value, "text": NO_TOKEN}
+        reason = "" if authorised else NO_TOKEN
+        if not authorised and self._unlogged_since:
+            reason += f" (+{self._unlogged_since} more refused by the station, not logged)"
+            self._unlogged_since = 0
+        req = CommandRequest(cmd, CommandSource.STATION, authorised, peer, reason)
         refused = self.session.submit(req)  # logged in the recording either way (live)
         if not authorised:
             return {"type": "reply", "ok": False, "command": cmd.value, "text": NO_TOKEN}
         if refused:
             return {"type": "reply", "ok": False, "command": cmd.value, "text": refused}
         return {"type": "reply", "ok": True, "command": cmd.value, "text": f"{cmd.value} sent"}
+
+
+    def _may_log_refusal(self) -> bool:
+        """A token bucket of ``refused_log_per_s`` (burst 1 second's worth)."""
+        rate = self.cfg.refused_log_per_s
+        now = time.monotonic()
+        self._refused_budget = min(max(rate, 1.0),
+                                   self._refused_budget + (now - self._refused_t) * rate)
+        self._refused_t = now
+        if self._refused_budget >= 1.0:
+            self._refused_budget -= 1.0
+            return True
+        return False
 
 
 def _peer(ws: ServerConnection) -> str:
