@@ -207,7 +207,8 @@ def test_point_in_polygon_matches_opencv(points):
 
 
 def _surface_samples(r, step):
-    """Points on every wall face and on the surface of every obstacle solid, spaced <= step."""
+    """Points on every wall face and on the whole surface of every obstacle solid (top,
+    sides, bottom), spaced <= step."""
     pts = []
     zs = np.linspace(0.0, r.ceiling, math.ceil(r.ceiling / step) + 1)
     for i in range(r.n_edges):
@@ -222,6 +223,9 @@ def _surface_samples(r, step):
         c, s = math.cos(o.yaw), math.sin(o.yaw)
         top = np.asarray(o.center) + u @ np.array([[c, s], [-s, c]])
         pts.append(np.column_stack([top, np.full(len(top), o.height)]))
+        # and its bottom face: a point below the floor under the box is nearest to it
+        # (hypothesis found (3.0, 2.0, -0.5): 0.5 m exact, 0.54 m to the sides' samples)
+        pts.append(np.column_stack([top, np.zeros(len(top))]))
         hz = np.linspace(0, o.height, math.ceil(o.height / step) + 1)
         for k in range(4):
             a, b = corners[k], corners[(k + 1) % 4]

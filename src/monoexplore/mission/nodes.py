@@ -21,6 +21,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -262,8 +263,7 @@ class SlamNode:
     def _on_image(self, img: Image) -> None:
         if not self.threaded:
             self._bound_mapping_lag()
-            for topic, msg in self._track(img):
-                self.bus.publish(topic, msg)
+            self._track(img, self.bus.publish)
             return
         with self._cv:
             if self._pending is not None:
@@ -291,7 +291,7 @@ class SlamNode:
                 if reset:
                     self._reset()
                 if img is not None:
-                    self._outbox.extend(self._track(img))
+                    self._track(img, self._queue)
             except Exception as exc:  # the loop must go on: no status = tracking lost
                 log.exception("slam tracker thread failed")
                 self.error = exc
@@ -307,8 +307,12 @@ class SlamNode:
         self._thread.join(timeout=10.0)
         self._thread = None
 
-    def _track(self, img: Image) -> list[tuple[str, object]]:
-        """Track one frame; the messages it produces, in publish order."""
+    def _queue(self, topic: str, msg: object) -> None:
+        """(threaded) A message for the loop's next :meth:`drain`."""
+        self._outbox.append((topic, msg))
+
+    def _track(self, img: Image, publish: Callable[[str, object], None]) -> None:
+        """Track one frame and ``publish`` what it produces (the bus, or the outbox)."""
         t0 = time.perf_counter()
         try:
             r = self.slam.process(img)
@@ -316,34 +320,34 @@ class SlamNode:
             # a stamp out of order): dropped and said, never the end of the mission -- a
             # garbage frame of the wrong size stopped the loop before (bench faults)
             self.rejected_frames += 1
-            return [("/events", event(self.bus, FRAME_REJECTED, {
-                "reason": str(exc), "stamp_ns": int(img.header.stamp_ns)}))]
+            publish("/events", event(self.bus, FRAME_REJECTED, {
+                "reason": str(exc), "stamp_ns": int(img.header.stamp_ns)}))
+            return
         self.track_ms.append((time.perf_counter() - t0) * 1e3)
         self.last, self._seq = r, self._seq + 1
-        out: list[tuple[str, object]] = []
         h = Header(self._seq, r.stamp_ns, "slam")
         if r.T_world_cam is not None:
-            out.append(("/slam/pose", pose_from_T(r.T_world_cam, h)))
-        out.append(("/slam/status", Event(h, "slam_track", {
+            publish("/slam/pose", pose_from_T(r.T_world_cam, h))
+        publish("/slam/status", Event(h, "slam_track", {
             "quality": r.quality.value, "state": r.state.value, "map_id": r.map_id,
             "tracked": r.tracked, "has_pose": r.T_world_cam is not None,
-            "events": [e.value for e in r.events]})))
-        self._seen(r, h, out)
+            "events": [e.value for e in r.events]}))
+        self._seen(r, h, publish)
         now = self.bus.clock.now_ns()
         if r.map_version != self._map_version and now - self._map_sent_ns >= self.period:
             snap = self.slam.map_snapshot()
             self._map_version, self._map_sent_ns = r.map_version, now
-            out.append(("/slam/map", PointCloud(h, snap.points.astype(float),
-                                                snap.n_obs.astype(np.int32))))
-        return out
+            publish("/slam/map", PointCloud(h, snap.points.astype(float),
+                                            snap.n_obs.astype(np.int32)))
 
-    def _seen(self, r: TrackResult, h: Header, out: list[tuple[str, object]]) -> None:
+    def _seen(self, r: TrackResult, h: Header,
+              publish: Callable[[str, object], None]) -> None:
         """The points measured in a good frame (lines of sight), at most every seen period."""
         if (r.quality.value != "good" or r.seen_xyz is None or len(r.seen_xyz) == 0
                 or r.T_world_cam is None or r.stamp_ns - self._seen_ns < self.seen_period):
             return
         self._seen_ns = r.stamp_ns
-        out.append(("/slam/seen", PointCloud(h, np.asarray(r.seen_xyz, dtype=float))))
+        publish("/slam/seen", PointCloud(h, np.asarray(r.seen_xyz, dtype=float)))
 
 
 class FusionNode:
