@@ -400,10 +400,16 @@ def test_map_and_coverage_figures_are_written(tmp_path):
     cov = save_coverage_plot({"a": [(0, 0), (10, 0.5)], "b": [(0, 0), (5, 0.2)]},
                              tmp_path / "cov.png")  # fmt: skip
     assert cv2.imread(str(cov)) is not None
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cov.png", "map.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cov.png", "map.png"]  # no .part
     with pytest.raises(EvaluationError, match="path_xy_map"):
         save_map_figure(ROOM, grid, np.array([[0.0, math.nan]]), (1.0, 1.0), 0.0,
                         tmp_path / "bad.png", "bad")  # fmt: skip
+    # a hardware flight without a room file: the map and the estimated path alone, framed
+    # on the map's known cells (no true path, no floor plan)
+    out = save_map_figure(None, grid, np.zeros((0, 2)), (0.0, 0.0), 0.0,
+                          tmp_path / "hw.png", "hardware", estimated_path_xy_map=path)
+    img = cv2.imread(str(out))
+    assert img is not None and len(np.unique(img.reshape(-1, 3), axis=0)) > 10
 
 
 def test_collisions_are_numbered_red_crosses_and_in_the_legend():
