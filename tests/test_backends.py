@@ -152,6 +152,7 @@ def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion
     hw = backend_fusion_config(base, ardrone_capabilities())
     assert hw.delay.control_delay_ms == pytest.approx(100.0) and hw.motion == MotionModelParams()
     assert hw.t_body_cam_m == base.t_body_cam_m and hw.noise == base.noise
+    assert base.delay.stream_timeout_ms == 400.0 and hw.delay.stream_timeout_ms == 1000.0
 
     def delay_ms(caps, cfg=None):
         cfg = cfg or MissionConfig(inline_mapper=True)

@@ -45,10 +45,19 @@ def backend_fusion_config(base: FusionConfig, capabilities: object) -> FusionCon
     """(issue 12) The filter for a hardware backend: its declared control delay, and
     tum_ardrone's published motion model instead of the one identified on the simulator
     (identify the real drone with ``monoexplore identify`` and set ``fusion.motion`` with
-    ``fusion_from_backend: false`` to fly those instead)."""
+    ``fusion_from_backend: false`` to fly those instead). (issue 15) On a wall clock the
+    SLAM's results come from its own thread, up to ~1 s after their frame when a map is
+    being made: the SLAM stream holds the filter back for at least ``WALL_CLOCK_STREAM_MS``
+    (through the Tello emulator 140 results arrived after the 400 ms default let the filter
+    commit past them, and were rejected)."""
     delay_ms = 1e3 * float(getattr(capabilities, "control_delay_s", 0.0))
     return dataclasses.replace(base, motion=MotionModelParams(), delay=dataclasses.replace(
-        base.delay, control_delay_ms=delay_ms))
+        base.delay, control_delay_ms=delay_ms,
+        stream_timeout_ms=max(base.delay.stream_timeout_ms, WALL_CLOCK_STREAM_MS)))
+
+
+#: (issue 15) a hardware backend's SLAM stream holds the filter back at least this long
+WALL_CLOCK_STREAM_MS = 1000.0
 
 
 def _final_target() -> TargetConfig:
