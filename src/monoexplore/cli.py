@@ -732,11 +732,12 @@ def cmd_emulate_tello(args: argparse.Namespace) -> int:
 
 def _backend_options(args: argparse.Namespace) -> dict[str, object]:
     """A hardware backend's ``--ports`` and ``--camera`` (checked before anything opens)."""
+    from monoexplore.backends import parse_drone_spec
     from monoexplore.errors import ConfigError
 
     options: dict[str, object] = {}
     ports, camera = getattr(args, "ports", None), getattr(args, "camera", None)
-    name = args.drone.partition(":")[0]
+    name, _ = parse_drone_spec(args.drone)
     if (ports is not None or camera is not None) and name == "sim":
         raise ConfigError("--ports and --camera are for a hardware --drone (tello, ardrone); "
                           "the simulator's camera is the run config's")

@@ -65,16 +65,16 @@ class LinkDiagnostics:
     counters and video decode times (copies), and the command round trip where the drone
     has a query/reply channel (this base has none: an empty list)."""
 
-    __slots__ = ("__stats",)
+    __slots__ = ("_stats",)
 
     def __init__(self, stats: _LinkStats) -> None:
-        self.__stats = stats
+        self._stats = stats
 
     def round_trip_ms(self, n: int = 5) -> list[float]:
         return []
 
     def counters(self) -> dict[str, int]:
-        return dict(self.__stats.counters)
+        return dict(self._stats.counters)
 
     def decode_ms(self) -> list[float]:
-        return list(self.__stats.decode_ms)
+        return list(self._stats.decode_ms)

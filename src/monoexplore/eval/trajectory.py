@@ -3,6 +3,7 @@ TUM-format trajectory files (``t x y z qx qy qz qw``, as ``evo_ape tum ref est -
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,7 +80,8 @@ def write_tum(path: str | Path, stamps_ns: np.ndarray, poses: np.ndarray) -> Non
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps_ns (N,), poses (N, 4, 4)) from a TUM trajectory file."""
+    """(stamps_ns (N,), poses (N, 4, 4)) from a TUM trajectory file (fields separated by
+    spaces or commas; ``#`` comments). A line that is not 8 finite numbers is refused."""
     p = Path(path)
     stamps, poses = [], []
     try:
@@ -87,15 +89,15 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     except FileNotFoundError as exc:
         raise DatasetError(f"{p}: trajectory file not found") from exc
     for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip() or line.startswith("#"):
+        if not line.strip() or line.lstrip().startswith("#"):
             continue
-        parts = line.split()
-        if len(parts) != 8:
-            raise DatasetError(f"{p}:{n}: expected 8 numbers (t x y z qx qy qz qw)")
+        parts = line.replace(",", " ").split()
         try:
             v = [float(x) for x in parts]
         except ValueError as exc:
-            raise DatasetError(f"{p}:{n}: not a number") from exc
+            raise DatasetError(f"{p}:{n}: not numbers: {line!r}") from exc
+        if len(v) != 8 or not all(math.isfinite(x) for x in v):
+            raise DatasetError(f"{p}:{n}: expected 8 finite numbers (t x y z qx qy qz qw)")
         stamps.append(round(v[0] * 1e9))
         poses.append(make_T(quat_to_matrix((v[4], v[5], v[6], v[7])), np.array(v[1:4])))
     return np.array(stamps, np.int64), np.array(poses).reshape(-1, 4, 4)

@@ -87,8 +87,7 @@ class Mission:
                                   m.max_mapping_lag_ms * _MS if lockstep else None,
                                   m.view_period_ms * _MS, threaded=not lockstep)
         fusion_cfg = config.fusion
-        if (capabilities is not None and not getattr(capabilities, "simulated", True)
-                and config.fusion_from_backend):
+        if not lockstep and config.fusion_from_backend:
             fusion_cfg = backend_fusion_config(config.fusion, capabilities)
         est = StateEstimator(fusion_cfg)
         self.fusion = FusionNode(self.bus, est, m.ekf_pose_period_ms * _MS,
@@ -269,7 +268,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     room), the drone having taken off at the room's start; it never reaches the mission.
     """
     t_start = time.perf_counter() if started_s is None else float(started_s)
-    from monoexplore.backends import open_backend
+    from monoexplore.backends import open_backend, parse_drone_spec
     from monoexplore.mission.evaluation import peak_rss_mb
     from monoexplore.world import load_room
     from monoexplore.world.room import Room
@@ -282,7 +281,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     except OSError as exc:
         raise ConfigError(f"run folder {out}: cannot create it ({exc.strerror or exc})") from None
     # sim: frames rendered in a worker process, pipelined with the loop (same images)
-    if room_obj is None and drone.partition(":")[0] == "sim":
+    if room_obj is None and parse_drone_spec(drone)[0] == "sim":
         raise ConfigError("the simulator needs a room (--room)")
     room_name = room_obj.name if room_obj is not None else "unknown"
     backend = open_backend(drone, room_obj, seed, render_worker=True,

@@ -24,16 +24,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from monoexplore.bus import read_recording, scan_recording
 from monoexplore.bus.recorder import PROFILE_METADATA
+from monoexplore.errors import DatasetError
 from monoexplore.eval import GridEvaluator, RunReport, ate_rmse_m
 from monoexplore.eval.metrics import EvaluationError, path_length_m, world_to_map_xyz
 from monoexplore.eval.report import atomic_write, load_report, write_report
+from monoexplore.eval.trajectory import read_tum
 from monoexplore.messages import Event, GridCells, OccupancyGrid, PoseStamped
 from monoexplore.mission.evaluation import visited_grid
 from monoexplore.viz.map_figure import save_coverage_plot, save_map_figure
@@ -55,30 +56,21 @@ class TruthTrajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> TruthTrajectory:
+        """Read with the project's TUM reader (:func:`~monoexplore.eval.trajectory.read_tum`);
+        at least 2 poses, increasing times."""
         p = Path(path)
         if not p.is_file():
             raise EvaluationError(f"--truth {p}: no such file")
-        rows = []
-        for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
-            if not line.strip() or line.lstrip().startswith("#"):
-                continue
-            parts = line.replace(",", " ").split()
-            try:
-                vals = [float(v) for v in parts]
-            except ValueError:
-                raise EvaluationError(f"--truth {p} line {n}: not numbers: {line!r}") from None
-            if len(vals) != 8 or not all(math.isfinite(v) for v in vals):
-                raise EvaluationError(f"--truth {p} line {n}: expected 8 finite numbers "
-                                      "(timestamp tx ty tz qx qy qz qw)")
-            rows.append(vals)
-        if len(rows) < 2:
+        try:
+            stamps_ns, poses = read_tum(p)
+        except DatasetError as exc:
+            raise EvaluationError(f"--truth {exc}") from None
+        if len(stamps_ns) < 2:
             raise EvaluationError(f"--truth {p}: fewer than 2 poses")
-        a = np.array(rows)
-        if np.any(np.diff(a[:, 0]) <= 0):
+        if np.any(np.diff(stamps_ns) <= 0):
             raise EvaluationError(f"--truth {p}: timestamps must increase")
-        qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
-        yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-        return cls(a[:, 0], a[:, 1:4], yaw)
+        yaw = np.arctan2(poses[:, 1, 0], poses[:, 0, 0])
+        return cls(stamps_ns * 1e-9, poses[:, :3, 3].copy(), yaw)
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
         """Positions linearly interpolated at ``t_s`` (inside the trajectory's span)."""

@@ -229,16 +229,16 @@ class TelloDiagnostics(LinkDiagnostics):
     """The Tello client's counters and decode times, and the command round trip (a
     ``battery?`` query)."""
 
-    __slots__ = ("__client",)
+    __slots__ = ()
+    _stats: TelloClient
 
     def __init__(self, drone: TelloDrone) -> None:
         super().__init__(drone.client)
-        self.__client = drone.client
 
     def round_trip_ms(self, n: int = 5) -> list[float]:
         out = []
         for _ in range(n):
             t = time.perf_counter()
-            self.__client.command("battery?", 2.0)
+            self._stats.command("battery?", 2.0)
             out.append((time.perf_counter() - t) * 1e3)
         return out
