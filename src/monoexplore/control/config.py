@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from monoexplore.control.disturbance import DisturbanceConfig
 from monoexplore.fusion.config import ranged, validate_ranges
 
 _PER_DEG = 180.0 / math.pi
@@ -103,3 +104,5 @@ class ControlConfig:
     target: TargetConfig = field(default_factory=TargetConfig)
     autoinit: AutoInitConfig = field(default_factory=AutoInitConfig)
     altitude: AltitudeCheckConfig = field(default_factory=AltitudeCheckConfig)
+    # (ours, issue 14) a steady force on the hull cancelled by tilt (control/disturbance.py)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)

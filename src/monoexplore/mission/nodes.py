@@ -28,6 +28,7 @@ import numpy as np
 from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import AltitudeCheckConfig, PidController, Waypoint
 from monoexplore.control.altitude_check import altitude_check_step
+from monoexplore.control.disturbance import DisturbanceConfig, DisturbanceObserver
 from monoexplore.control.pid import to_body
 from monoexplore.drone.faults import FaultyDrone
 from monoexplore.drone.interface import Drone
@@ -72,6 +73,9 @@ LOOK_FAILED = "look_failed"  # a blind turn's heading gave nothing: do not look 
 FAULT = "fault"  # (issue 14) an injected fault started or ended (faults.inject)
 DRONE_LINK = "drone_link"  # (issue 15) a hardware backend's link: lost, landing on it, back
 SPEED_BRAKE = "speed_brake"  # (issue 14) faster than brake_speed_mps: the firmware hover brakes
+# (issue 14) the disturbance observer's estimate crossed its engage / release threshold
+DISTURBANCE_ENGAGED = "disturbance_engaged"
+DISTURBANCE_RELEASED = "disturbance_released"
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
 
@@ -479,7 +483,8 @@ class ControlNode:
     def __init__(self, bus: Bus, fusion: FusionNode, pid: PidController,
                  min_range_m: float = 0.45, max_height_m: float | None = None,
                  vz_from_navdata: bool = False, brake_speed_mps: float | None = None,
-                 brake_release_mps: float = 0.25) -> None:
+                 brake_release_mps: float = 0.25,
+                 disturbance: DisturbanceConfig | None = None) -> None:
         self.bus, self.fusion, self.pid, self.min_range_m = bus, fusion, pid, min_range_m
         self.max_height_m = max_height_m  # (ours) never climb above this (altimeter height)
         self.vz_from_navdata = vz_from_navdata  # (ours) the climb's D term on navdata vz
@@ -498,6 +503,11 @@ class ControlNode:
         self._anchor = np.zeros(2)
         self._nav_t: int | None = None
         bus.subscribe("/drone/navdata", self._integrate_odometry)
+        # (ours, issue 14) a steady force on the hull, seen on navdata, cancelled by tilt
+        dcfg = disturbance or DisturbanceConfig()
+        self.disturbance = DisturbanceObserver(dcfg) if dcfg.enabled else None
+        if self.disturbance is not None:
+            bus.subscribe("/drone/navdata", self._observe)
         self.stale_hovers = self.low_climbs = self.high_descents = 0
 
     def _integrate_odometry(self, n: Navdata) -> None:
@@ -509,6 +519,26 @@ class ControlNode:
             self._odom += dt * np.array((c * n.vx_mps - s_ * n.vy_mps,
                                          s_ * n.vx_mps + c * n.vy_mps))
         self._nav_t = t
+
+    def _observe(self, n: Navdata) -> None:
+        d = self.disturbance
+        assert d is not None
+        was = d.engaged
+        d.update(n)
+        if d.engaged != was:
+            w = d.force() if d.engaged else tuple(d.w)
+            self.bus.publish("/events", event(
+                self.bus, DISTURBANCE_ENGAGED if d.engaged else DISTURBANCE_RELEASED,
+                {"accel_mps2": round(d.magnitude, 3),
+                 "x_mps2": round(float(w[0]), 3), "y_mps2": round(float(w[1]), 3)}))
+
+    def _compensated(self, cmd: CmdVel) -> CmdVel:
+        """A command that flies on its tilt (not the firmware's hover) with the observed
+        force cancelled (issue 14): the PID's, the odometry hold's, autoInit's moves."""
+        n, d = self.nav.msg, self.disturbance
+        if d is None or n is None or cmd.is_hover() or not math.isfinite(n.yaw_rad):
+            return cmd
+        return d.compensate(cmd, n.yaw_rad)
 
     def _odometry_hold(self) -> tuple[float, float]:
         """PD on the navdata odometry towards the anchor (tum_ardrone's tilt gains), in the
@@ -608,7 +638,7 @@ class ControlNode:
             self.stale_hovers += 1
             cmd = CmdVel()  # stale input: AR.Drone hover
         elif self._raw is not None:
-            cmd = self._raw
+            cmd = self._compensated(self._raw)
         else:
             # braking: the integral holds (the PID's error while the firmware brakes is not
             # the PID's to wind up)
@@ -618,6 +648,7 @@ class ControlNode:
             if self._hover_xy and self.pid.target is not None:
                 fwd, left = self._odometry_hold()
                 cmd = CmdVel(fwd, left, cmd.linear_z, cmd.angular_z)
+            cmd = self._compensated(cmd)
         if braking:
             cmd = CmdVel()  # AR.Drone hover: the firmware brakes on its optical flow
         if self._too_low() and cmd.linear_z < 0.3:

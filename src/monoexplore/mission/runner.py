@@ -98,7 +98,8 @@ class Mission:
                                            config.blank_view)
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
                                    m.min_range_m, m.max_height_m, m.vz_from_navdata,
-                                   m.brake_speed_mps, m.brake_release_mps)
+                                   m.brake_speed_mps, m.brake_release_mps,
+                                   config.control.disturbance)
         self.comm = CommunicationNode(self.bus, self.fusion, self.control, config, auto_start)
         self.targets: list[tuple[float, float]] = []
         self.slam_cams: list[tuple[int, np.ndarray, int]] = []
