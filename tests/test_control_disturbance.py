@@ -127,7 +127,7 @@ def test_spikes_nan_gaps_and_the_ground_do_not_make_a_force():
     assert obs.w == [0.0, 0.0] and not obs.engaged and obs.v is None
 
 
-def fly_held(wind, disturbance: DisturbanceConfig, seconds=30.0):
+def fly_held(wind, disturbance: DisturbanceConfig, seconds=30.0, wind_for_s=None):
     """The simulated drone held on navdata odometry by the control node (the scale recovery's
     and the tracking-loss WAIT's hold) while the hull is pushed by ``wind`` from 2 s on; the
     drift of its true position from where the hold began, every second."""
@@ -148,6 +148,8 @@ def fly_held(wind, disturbance: DisturbanceConfig, seconds=30.0):
     for k in range(int(seconds * 50)):
         if k == 100:
             d.set_wind(*wind)
+        if wind_for_s is not None and k == 100 + int(wind_for_s * 50):
+            d.set_wind(0.0, 0.0)
         for m in d.spin(S // 50):
             if type(m) in topics:
                 bus.publish(topics[type(m)], m)
@@ -176,3 +178,21 @@ def test_the_odometry_hold_under_a_steady_drift_keeps_no_standing_offset():
     assert offset(held)[-10:].max() < 0.1
     assert ctl.disturbance is not None and ctl.disturbance.engagements == 1
     assert np.array_equal(calm_on, calm)  # no wind: nothing engaged, the same flight
+
+
+def test_a_gust_is_left_to_the_speed_brake_not_compensated():
+    """The catalogue's wind_gust (1.2 m/s^2 for 1.5 s): the estimate rises above 0.1 m/s^2 and
+    falls back within 5 s, so nothing is compensated and the hold flies as without the
+    observer (compensating it, engaged at once, rebounded 0.39 m past the start against
+    0.13 m without: the estimate lags the gust's end)."""
+    gust = (1.2 * 0.8, -1.2 * 0.6)
+    plain, _ = fly_held(gust, DisturbanceConfig(enabled=False), 20.0, wind_for_s=1.5)
+    held, ctl = fly_held(gust, DisturbanceConfig(), 20.0, wind_for_s=1.5)
+    eager, eager_ctl = fly_held(gust, DisturbanceConfig(engage_after_s=0.0), 20.0,
+                                wind_for_s=1.5)
+    assert ctl.disturbance is not None and ctl.disturbance.engagements == 0
+    assert np.array_equal(held, plain)
+    assert eager_ctl.disturbance is not None and eager_ctl.disturbance.engagements == 1
+    calm, _ = fly_held((0.0, 0.0), DisturbanceConfig(enabled=False), 20.0)
+    rebound = lambda run: np.linalg.norm(run - calm, axis=1)[5:].max()  # noqa: E731
+    assert rebound(eager) > 2 * rebound(plain)
