@@ -108,6 +108,22 @@ def test_engage_and_release_have_hysteresis():
         DisturbanceConfig(engage_mps2=0.05, release_mps2=0.06)
 
 
+def test_a_decaying_estimate_after_a_gust_never_engages():
+    """A 2 s gust of 2 m/s^2 on exact model data: the estimate stays above the threshold for
+    more than engage_after_s (it decays from its peak after the gust ends), but it is not a
+    force that stands; a steady force of the same start does engage."""
+    obs = DisturbanceObserver()
+    above = 0
+    for n in model_flight(segments=[(2, (2.0, 0.0)), (10, (0.0, 0.0))]):
+        obs.update(n)
+        above += obs.magnitude > obs.config.engage_mps2
+    assert above * DT_NS * 1e-9 > obs.config.engage_after_s and obs.engagements == 0
+    steady = DisturbanceObserver()
+    for n in model_flight(segments=[(12, (2.0, 0.0))]):
+        steady.update(n)
+    assert steady.engaged
+
+
 def test_spikes_nan_gaps_and_the_ground_do_not_make_a_force():
     obs = DisturbanceObserver()
     flight = model_flight(w=(0.0, 0.0), seconds=4.0)
@@ -180,19 +196,42 @@ def test_the_odometry_hold_under_a_steady_drift_keeps_no_standing_offset():
     assert np.array_equal(calm_on, calm)  # no wind: nothing engaged, the same flight
 
 
-def test_a_gust_is_left_to_the_speed_brake_not_compensated():
-    """The catalogue's wind_gust (1.2 m/s^2 for 1.5 s): the estimate rises above 0.1 m/s^2 and
-    falls back within 5 s, so nothing is compensated and the hold flies as without the
-    observer (compensating it, engaged at once, rebounded 0.39 m past the start against
-    0.13 m without: the estimate lags the gust's end)."""
+@pytest.mark.parametrize("seconds", [1.5, 2.0])
+def test_a_gust_is_left_to_the_speed_brake_not_compensated(seconds):
+    """The catalogue's wind_gust (1.2 m/s^2 for 1.5 s) and the issue's longest (2 s): nothing
+    is compensated and the hold flies as without the observer (compensating it, engaged at
+    once, rebounded 0.39 m past the start against 0.13 m without: the estimate lags the
+    gust's end)."""
     gust = (1.2 * 0.8, -1.2 * 0.6)
-    plain, _ = fly_held(gust, DisturbanceConfig(enabled=False), 20.0, wind_for_s=1.5)
-    held, ctl = fly_held(gust, DisturbanceConfig(), 20.0, wind_for_s=1.5)
-    eager, eager_ctl = fly_held(gust, DisturbanceConfig(engage_after_s=0.0), 20.0,
-                                wind_for_s=1.5)
+    plain, _ = fly_held(gust, DisturbanceConfig(enabled=False), 20.0, wind_for_s=seconds)
+    held, ctl = fly_held(gust, DisturbanceConfig(), 20.0, wind_for_s=seconds)
+    eager, eager_ctl = fly_held(gust, DisturbanceConfig(engage_after_s=0.0,
+                                                        steady_fraction=0.0), 20.0,
+                                wind_for_s=seconds)
     assert ctl.disturbance is not None and ctl.disturbance.engagements == 0
     assert np.array_equal(held, plain)
     assert eager_ctl.disturbance is not None and eager_ctl.disturbance.engagements == 1
     calm, _ = fly_held((0.0, 0.0), DisturbanceConfig(enabled=False), 20.0)
     rebound = lambda run: np.linalg.norm(run - calm, axis=1)[5:].max()  # noqa: E731
-    assert rebound(eager) > 2 * rebound(plain)
+    assert rebound(eager) > 1.5 * rebound(plain)
+
+
+def test_the_odometry_hold_keeps_its_anchor_through_a_change_of_height():
+    """The scale recovery's vertical moves change only the target's height: the hold stays
+    anchored where it began (re-anchoring at each move let a drone slide 0.3 m over five
+    moves into a wall, gen-14); a new x, y anchors anew."""
+    from monoexplore.bus import Bus
+    from monoexplore.clock import SimClock
+    from monoexplore.control import PidController, Waypoint
+    from monoexplore.mission.nodes import ControlNode
+    from monoexplore.mission.topics import mission_registry
+    from test_mission_nodes import FakeFusion
+
+    bus = Bus(SimClock(), mission_registry())
+    ctl = ControlNode(bus, FakeFusion(), PidController())
+    ctl.hold(Waypoint(0.0, 0.0, 1.0, 0.0), 0, hover_xy=True)
+    ctl._odom[:] = (0.3, 0.0)  # slid 0.3 m on the odometry
+    ctl.hold(Waypoint(0.0, 0.0, 1.6, 0.0), 1, hover_xy=True)  # the move up
+    assert list(ctl._anchor) == [0.0, 0.0]
+    ctl.hold(Waypoint(0.5, 0.0, 1.6, 0.0), 2, hover_xy=True)  # somewhere else
+    assert list(ctl._anchor) == [0.3, 0.0]

@@ -18,9 +18,12 @@ observer on the augmented state ``(v, w)``::
     v_hat += dt (a_tilt - c1 v_hat + w_hat + L1 r)      w_hat += dt L2 r,   r = v_nav - v_hat
 
 with both poles at ``-1/tau`` (``L1 = 2/tau - c1``, ``L2 = 1/tau^2``). The estimate is *used*
-only above ``engage_mps2`` (released below ``release_mps2``): below that it is the size of what
+once it has stood above ``engage_mps2`` for ``engage_after_s`` while within ``steady_fraction``
+of its peak since (released below ``release_mps2``): below the threshold it is the size of what
 the sensors cannot tell from a force (a 0.2 deg attitude bias is 0.034 m/s^2) and of the room's
-own air; the feedforward tilt is ``-w / (g max_tilt)`` per unit command, its size bounded.
+own air; a gust's estimate lags the gust's end and decays from its peak -- compensating it
+would push the drone back past where it was (a gust is the speed brake's). The feedforward
+tilt is ``-w / (g max_tilt)`` per unit command, its size bounded.
 
 Inputs: navdata only (attitude, heading-frame velocities, yaw, flight state) -- a sensor, like
 the hold it corrects. Non-finite samples are skipped; a residual above ``max_residual_mps`` (a
@@ -48,6 +51,7 @@ class DisturbanceConfig:
     engage_mps2: float = ranged(0.1, 0.0, 5.0, "compensate once the estimate exceeds this")
     release_mps2: float = ranged(0.06, 0.0, 5.0, "... and until it falls below this")
     engage_after_s: float = ranged(5.0, 0.0, 60.0, "above engage_mps2 this long first")
+    steady_fraction: float = ranged(0.8, 0.0, 1.0, "... and at least this part of its peak")
     max_compensation_mps2: float = ranged(1.0, 0.0, 5.0, "bound on the cancelled force")
     max_tilt_rad: float = ranged(math.radians(12.0), 0.01, 1.0,
                                  "tilt of a unit roll/pitch command (AR.Drone indoors: 12 deg)")
@@ -84,10 +88,11 @@ class DisturbanceObserver:
         self.spikes = 0
         self._t: int | None = None
         self._above_ns: int | None = None  # since when the estimate is above engage
+        self._peak = 0.0  # its largest magnitude since
 
     def reset(self) -> None:
         self.v, self.w, self.engaged, self._t = None, [0.0, 0.0], False, None
-        self._above_ns = None
+        self._above_ns, self._peak = None, 0.0
 
     @property
     def magnitude(self) -> float:
@@ -119,10 +124,14 @@ class DisturbanceObserver:
             self.w[k] += dt * self.l2 * rk
         m = self.magnitude
         if m <= c.engage_mps2:
-            self._above_ns = None
+            self._above_ns, self._peak = None, 0.0
         elif self._above_ns is None:
-            self._above_ns = t
-        steady = self._above_ns is not None and (t - self._above_ns) * 1e-9 >= c.engage_after_s
+            self._above_ns, self._peak = t, m
+        self._peak = max(self._peak, m)
+        # a force that stands: above the threshold for engage_after_s and still at least
+        # steady_fraction of its peak since (an estimate decaying after a gust is not)
+        steady = (self._above_ns is not None and m >= c.steady_fraction * self._peak
+                  and (t - self._above_ns) * 1e-9 >= c.engage_after_s)
         if not self.engaged and steady:
             self.engaged, self.engagements = True, self.engagements + 1
         elif self.engaged and m < c.release_mps2:

@@ -619,8 +619,13 @@ class ControlNode:
         (gen-1011); the drone's own hover without a hold drifted into walls over a 40 s
         scale recovery (test grid on 588beca)."""
         self._raw = None
-        if hover_xy and (not self._hover_xy or self.pid.target != wp):
-            self._anchor = self._odom.copy()  # hold here, on navdata odometry
+        t = self.pid.target
+        if hover_xy and (not self._hover_xy or t is None or (t.x, t.y) != (wp.x, wp.y)):
+            # hold here, on navdata odometry -- kept through a change of height or heading
+            # only: the scale recovery's vertical moves re-anchored it at each move, and a
+            # drone held that way slid 0.3 m over five moves into a wall (gen-14, training,
+            # wind_drift on 9112853)
+            self._anchor = self._odom.copy()
         self._climb, self._hover_xy = climb, hover_xy
         if self.pid.target != wp:
             self.pid.set_target(wp, now_ns)
