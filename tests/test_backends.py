@@ -168,6 +168,53 @@ def test_a_hardware_backend_flies_its_own_control_delay_and_the_published_motion
     assert delay_ms(ardrone_capabilities(), off) == 0.0  # the file's filter, as given
 
 
+def test_the_camera_mount_is_the_backends_unless_the_run_config_gives_one():
+    """Issue 15: the filter's camera-to-body extrinsics come from the backend (the
+    simulator's own mount -- the same filter as before --, the Tello's 12 deg down, the
+    AR.Drone's level camera 12 cm ahead) unless ``camera_mount.source`` is ``config``; the
+    mission's config (what a run's config.yaml records) carries the mount it flew."""
+    import dataclasses
+    import math
+
+    from monoexplore.backends.registry import (
+        ardrone_capabilities,
+        open_backend,
+        tello_capabilities,
+    )
+    from monoexplore.mission.config import CameraMount, MissionConfig, resolve_camera_mount
+
+    cfg = MissionConfig(inline_mapper=True)
+    sim = open_backend("sim", "airlab", 1)
+    try:
+        on_sim = resolve_camera_mount(cfg, sim.capabilities)
+    finally:
+        sim.close()
+    assert on_sim.fusion == cfg.fusion  # the simulator: exactly the filter it had
+    assert on_sim.camera_mount == CameraMount("config", (0.12, 0.0, 0.0), 0.0)
+    tello = resolve_camera_mount(cfg, tello_capabilities())
+    assert tello.fusion.camera_pitch_down_rad == pytest.approx(math.radians(12.0))
+    assert tello.fusion.t_body_cam_m == (0.05, 0.0, 0.0)
+    ardrone = resolve_camera_mount(cfg, ardrone_capabilities())
+    assert ardrone.fusion.t_body_cam_m == (0.12, 0.0, 0.0)
+    assert ardrone.fusion.camera_pitch_down_rad == 0.0
+    measured = dataclasses.replace(cfg, camera_mount=CameraMount("config", (0.03, 0.0, 0.01),
+                                                                 0.25))
+    mine = resolve_camera_mount(measured, tello_capabilities())
+    assert mine.fusion.t_body_cam_m == (0.03, 0.0, 0.01)
+    assert mine.fusion.camera_pitch_down_rad == 0.25
+    assert resolve_camera_mount(mine, None) == mine  # idempotent
+    m = Mission(_StubDrone(), cfg, auto_start=False, capabilities=tello_capabilities())
+    try:
+        assert m.config.camera_mount.pitch_down_rad == pytest.approx(math.radians(12.0))
+        assert m.fusion.est.cfg.camera_pitch_down_rad == pytest.approx(math.radians(12.0))
+    finally:
+        m.slam.close()
+    with pytest.raises(ConfigError, match=r"camera_mount\.source"):
+        CameraMount("measured")
+    with pytest.raises(ConfigError, match=r"camera_mount\.pitch_down_rad"):
+        CameraMount("config", (0.0, 0.0, 0.0), math.nan)
+
+
 def test_on_a_wall_clock_the_loop_never_waits_for_the_mapper():
     """Issue 15: the SLAM node's wait for a lagging mapper is the lockstep simulator's (its
     clock stops meanwhile); on a hardware backend it stopped the control loop for 2.6 s after

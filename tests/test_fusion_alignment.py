@@ -16,7 +16,16 @@ from monoexplore.fusion.alignment import (
     is_rigid_transform,
     project_to_so3,
 )
-from monoexplore.geometry.transforms import make_T, rot_x, rot_y, rot_z, rpy_to_matrix
+from monoexplore.geometry.transforms import (
+    R_BODY_CAM,
+    body_cam_rotation,
+    camera_pose_world,
+    make_T,
+    rot_x,
+    rot_y,
+    rot_z,
+    rpy_to_matrix,
+)
 
 vec3 = st.lists(st.floats(-5, 5), min_size=3, max_size=3).map(np.array)
 angles = st.tuples(st.floats(-0.7, 0.7), st.floats(-0.7, 0.7), st.floats(-3.1, 3.1))
@@ -53,6 +62,32 @@ def test_body_and_camera_poses_round_trip(a, p, offset) -> None:
     pose = body_pose_from_camera(T, t_bc)
     assert np.allclose(pose[:3], p, atol=1e-9)
     assert np.allclose(rpy_to_matrix(*pose[3:]), rpy_to_matrix(*a), atol=1e-9)
+
+
+@given(angles, vec3, st.lists(st.floats(-0.2, 0.2), min_size=3, max_size=3),
+       st.floats(-0.5, 0.5))
+def test_body_and_camera_poses_round_trip_on_a_pitched_mount(a, p, offset, pitch) -> None:
+    """(issue 15) A camera mounted ``pitch`` below level (the Tello's 12 deg) round-trips
+    through the same body pose; read with the level mount instead, the body's attitude is
+    off by exactly that pitch."""
+    t_bc, R_bc = np.array(offset), body_cam_rotation(pitch)
+    T = camera_pose_from_state(*a, p, t_bc, R_bc)
+    assert is_rigid_transform(T)
+    pose = body_pose_from_camera(T, t_bc, R_bc)
+    assert np.allclose(pose[:3], p, atol=1e-9)
+    assert np.allclose(rpy_to_matrix(*pose[3:]), rpy_to_matrix(*a), atol=1e-9)
+    level = body_pose_from_camera(T, t_bc)
+    R_err = rpy_to_matrix(*a).T @ rpy_to_matrix(*level[3:])
+    assert np.allclose(R_err, rot_y(pitch), atol=1e-9)
+
+
+def test_the_mount_rotation_is_the_level_one_at_zero_and_looks_down_when_pitched() -> None:
+    assert body_cam_rotation(0.0) is R_BODY_CAM
+    R = body_cam_rotation(np.radians(12.0))
+    assert np.allclose(R[:, 2], [np.cos(np.radians(12.0)), 0.0, -np.sin(np.radians(12.0))])
+    assert np.allclose(R[:, 0], R_BODY_CAM[:, 0])  # the image's x axis: still body right
+    T = camera_pose_world(np.zeros(3), 0.0, 0.0, 0.0, None, np.radians(12.0))
+    assert np.allclose(T[:3, :3], R)
 
 
 def test_camera_looks_along_body_x() -> None:

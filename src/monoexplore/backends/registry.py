@@ -29,6 +29,11 @@ class DroneCapabilities:
     altimeter_max_range_m: float
     control_delay_s: float
     simulated: bool
+    #: (issue 15) the front camera's mount as the maker builds it: offset from the body
+    #: centre (body frame, m) and pitch below level (rad); a run config's ``camera_mount``
+    #: with ``source: config`` replaces it with a measured one
+    camera_offset_body_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    camera_pitch_down_rad: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("camera_rate_hz", "navdata_rate_hz", "altimeter_rate_hz",
@@ -120,18 +125,29 @@ def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, A
         name="sim", camera_rate_hz=s.camera_rate_hz, camera_latency_s=s.camera_latency_s,
         navdata_rate_hz=s.navdata_rate_hz, navdata_has_velocity=True,
         altimeter_rate_hz=s.altimeter_rate_hz, altimeter_max_range_m=s.altimeter_max_range_m,
-        control_delay_s=0.0, simulated=True)
+        control_delay_s=0.0, simulated=True, camera_offset_body_m=s.camera_offset_body_m,
+        camera_pitch_down_rad=s.camera_pitch_down_rad)
     return Backend(DroneHandle(sim), sim.truth, caps, SimFaultHooks(sim))
+
+
+#: (issue 15) the Tello's camera: in the nose, pitched down ~12 deg (HARDWARE.md); the 5 cm
+#: ahead of the centre is the body's half length, not a measurement -- measure yours
+TELLO_CAMERA_OFFSET_M = (0.05, 0.0, 0.0)
+TELLO_CAMERA_PITCH_DOWN_RAD = math.radians(12.0)
+#: the AR.Drone 2.0's front camera: level, 12 cm ahead (the simulator's model of it)
+ARDRONE_CAMERA_OFFSET_M = (0.12, 0.0, 0.0)
 
 
 def tello_capabilities(camera_latency_s: float = 0.1) -> DroneCapabilities:
     """A Tello as its SDK describes it: state ~10 Hz with velocities (dm/s), a ToF height
     sensor (read from the state string: same rate; no echo above ~8 m *check*), 30 fps video,
-    sticks applied by the drone's own controller."""
+    sticks applied by the drone's own controller, the camera pitched down ~12 deg."""
     return DroneCapabilities(
         name="tello", camera_rate_hz=30.0, camera_latency_s=camera_latency_s,
         navdata_rate_hz=10.0, navdata_has_velocity=True, altimeter_rate_hz=10.0,
-        altimeter_max_range_m=8.0, control_delay_s=0.05, simulated=False)
+        altimeter_max_range_m=8.0, control_delay_s=0.05, simulated=False,
+        camera_offset_body_m=TELLO_CAMERA_OFFSET_M,
+        camera_pitch_down_rad=TELLO_CAMERA_PITCH_DOWN_RAD)
 
 
 def _open_tello(host: str | None, room: object, seed: int,
@@ -156,7 +172,8 @@ def ardrone_capabilities(full_navdata: bool = True,
     return DroneCapabilities(
         name="ardrone", camera_rate_hz=30.0, camera_latency_s=camera_latency_s,
         navdata_rate_hz=rate, navdata_has_velocity=True, altimeter_rate_hz=rate,
-        altimeter_max_range_m=6.0, control_delay_s=0.1, simulated=False)
+        altimeter_max_range_m=6.0, control_delay_s=0.1, simulated=False,
+        camera_offset_body_m=ARDRONE_CAMERA_OFFSET_M)
 
 
 def _open_ardrone(host: str | None, room: object, seed: int,

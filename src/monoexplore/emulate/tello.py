@@ -60,6 +60,10 @@ class TelloEmulator(WallClockLoop):
                  fps: float = 30.0, camera: CameraModel | None = None,
                  truth_log: Path | None = None, client_host: str | None = None) -> None:
         from monoexplore.backends import open_backend
+        from monoexplore.backends.registry import (
+            TELLO_CAMERA_OFFSET_M,
+            TELLO_CAMERA_PITCH_DOWN_RAD,
+        )
         from monoexplore.sim.drone import SimConfig
 
         if not (math.isfinite(fps) and 1.0 <= fps <= 30.0):
@@ -69,9 +73,11 @@ class TelloEmulator(WallClockLoop):
         base = SimConfig()
         # rendering in the worker process: any thread may run the emulator (an OpenGL
         # context belongs to the thread that made it), and frames render beside the physics
-        cfg = dataclasses.replace(base, camera=self.camera, render_worker=True,
-                                  sensors=dataclasses.replace(base.sensors,
-                                                              camera_rate_hz=float(fps)))
+        # the Tello's camera mount (issue 15): in the nose, pitched down ~12 deg
+        sensors = dataclasses.replace(base.sensors, camera_rate_hz=float(fps),
+                                      camera_offset_body_m=TELLO_CAMERA_OFFSET_M,
+                                      camera_pitch_down_rad=TELLO_CAMERA_PITCH_DOWN_RAD)
+        cfg = dataclasses.replace(base, camera=self.camera, render_worker=True, sensors=sensors)
         self._backend = open_backend("sim", room, seed, sim_config=cfg)
         self.sim = self._backend.drone  # the Drone protocol; its truth beside it
         self.truth = self._backend.truth

@@ -59,15 +59,18 @@ def project_to_so3(M: np.ndarray) -> np.ndarray:
 
 
 def camera_pose_from_state(roll: float, pitch: float, yaw: float, position: np.ndarray,
-                           t_body_cam: np.ndarray) -> np.ndarray:
-    """``T_map_cam`` of a body with the given attitude and position (camera at ``t_body_cam``)."""
+                           t_body_cam: np.ndarray, R_body_cam: np.ndarray = R_BODY_CAM
+                           ) -> np.ndarray:
+    """``T_map_cam`` of a body with the given attitude and position (camera at ``t_body_cam``,
+    its axes ``R_body_cam`` in the body: level by default)."""
     R_mb = rpy_to_matrix(roll, pitch, yaw)
-    return make_T(R_mb @ R_BODY_CAM, np.asarray(position, dtype=float) + R_mb @ t_body_cam)
+    return make_T(R_mb @ R_body_cam, np.asarray(position, dtype=float) + R_mb @ t_body_cam)
 
 
-def body_pose_from_camera(T_map_cam: np.ndarray, t_body_cam: np.ndarray) -> np.ndarray:
+def body_pose_from_camera(T_map_cam: np.ndarray, t_body_cam: np.ndarray,
+                          R_body_cam: np.ndarray = R_BODY_CAM) -> np.ndarray:
     """(x, y, z, roll, pitch, yaw) of the body carrying a camera at ``T_map_cam``."""
-    R_mb = T_map_cam[:3, :3] @ R_BODY_CAM.T
+    R_mb = T_map_cam[:3, :3] @ R_body_cam.T
     p = T_map_cam[:3, 3] - R_mb @ t_body_cam
     return np.array([p[0], p[1], p[2], *matrix_to_rpy(R_mb)])
 

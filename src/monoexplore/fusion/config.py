@@ -186,6 +186,8 @@ class FusionConfig:
     slam_max_rp_disagreement_rad: float = ranged(20.0 * _DEG, 0.01, math.pi)
     yaw_rebase_rad: float = ranged(10.0 * _DEG, 0.001, math.pi, "navdata yaw jump -> re-init")
     t_body_cam_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), -1.0, 1.0)
+    # (issue 15) the camera mount's pitch below level (the Tello's: ~12 deg down)
+    camera_pitch_down_rad: float = ranged(0.0, -math.pi / 2, math.pi / 2)
     initial_velocity_std_mps: float = ranged(0.05, 1e-4, 10.0)
     initial_attitude_std_rad: float = ranged(0.05, 1e-5, 3.2)
     initial_height_std_m: float = ranged(1.0, 1e-4, 10.0, "before the first altimeter reading")

@@ -32,6 +32,7 @@ from monoexplore.fusion.core import FilterCore, wrap
 from monoexplore.fusion.delay import CommandHistory
 from monoexplore.fusion.scale import ScaleEstimate, ScaleEstimator, ScalePair, weighted
 from monoexplore.fusion.types import FusionEvent, S, SlamObservation, TrackingQuality
+from monoexplore.geometry.transforms import body_cam_rotation
 
 log = logging.getLogger("monoexplore.fusion")
 
@@ -95,6 +96,7 @@ class SlamLink:
     def __init__(self, cfg: FusionConfig) -> None:
         self.cfg = cfg
         self.t_bc = np.asarray(cfg.t_body_cam_m, dtype=float)
+        self.R_bc = body_cam_rotation(cfg.camera_pitch_down_rad)
         self.state = VisionState.UNALIGNED
         self.map_id: int | None = None
         self.tracking = TrackingQuality.LOST
@@ -151,7 +153,7 @@ class SlamLink:
         good = obs.quality is TrackingQuality.GOOD
         pose = None
         if good and self.sim is not None:
-            pose = body_pose_from_camera(self.sim.camera_in_map(T), self.t_bc)
+            pose = body_pose_from_camera(self.sim.camera_in_map(T), self.t_bc, self.R_bc)
             good = self._plausible(pose, core)
             self.last_pose = pose if good else self.last_pose
         if not good:
@@ -162,7 +164,7 @@ class SlamLink:
         if self.sim is None:
             if not self._try_align(t_ns, T, core):
                 return events + self._step(VisionInput.GOOD_FRAME)
-            pose = body_pose_from_camera(self.sim.camera_in_map(T), self.t_bc)
+            pose = body_pose_from_camera(self.sim.camera_in_map(T), self.t_bc, self.R_bc)
             events += self._step(VisionInput.ALIGNED, self._scale_detail())
         else:
             events += self._step(VisionInput.GOOD_FRAME)
@@ -196,7 +198,8 @@ class SlamLink:
         frames is long enough -- ``align_min_baseline_m`` of climb, with tum_ardrone's
         weights, since the altimeter is what fixes the scale."""
         x, sc = core.x, self.cfg.scale
-        T_map_cam = camera_pose_from_state(x[S.ROLL], x[S.PITCH], x[S.YAW], x[0:3], self.t_bc)
+        T_map_cam = camera_pose_from_state(x[S.ROLL], x[S.PITCH], x[S.YAW], x[0:3], self.t_bc,
+                                           self.R_bc)
         self._samples.append(_Sample(t_ns, T_map_cam, T, core.odometry.copy(), core.jump_count))
         horizon = t_ns - int(sc.align_window_s * 1e9)
         self._samples = [s for s in self._samples if s.t_ns >= horizon]

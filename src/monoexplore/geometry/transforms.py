@@ -22,6 +22,15 @@ R_BODY_CAM = np.array(
 )
 
 
+def body_cam_rotation(pitch_down_rad: float = 0.0) -> np.ndarray:
+    """``R_body_cam`` of a front camera pitched down by ``pitch_down_rad`` from level (the
+    Tello's is ~12 deg down): a turn about the body's y (left) axis of the level camera's
+    axes ``R_BODY_CAM``; exactly ``R_BODY_CAM`` at 0."""
+    if pitch_down_rad == 0.0:
+        return R_BODY_CAM
+    return rot_y(pitch_down_rad) @ R_BODY_CAM
+
+
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -143,11 +152,14 @@ def camera_pose_world(
     pitch: float,
     yaw: float,
     t_body_cam: np.ndarray | None = None,
+    pitch_down_rad: float = 0.0,
 ) -> np.ndarray:
     """``T_world_cam`` (4x4) for a body at ``position`` with the given attitude.
 
-    ``t_body_cam`` is the camera's offset in the body frame (default: at the body origin).
+    ``t_body_cam`` is the camera's offset in the body frame (default: at the body origin),
+    ``pitch_down_rad`` its mount's pitch below level (:func:`body_cam_rotation`).
     """
     R_wb = rpy_to_matrix(roll, pitch, yaw)
     off = np.zeros(3) if t_body_cam is None else np.asarray(t_body_cam, dtype=float)
-    return make_T(R_wb @ R_BODY_CAM, np.asarray(position, dtype=float) + R_wb @ off)
+    return make_T(R_wb @ body_cam_rotation(pitch_down_rad),
+                  np.asarray(position, dtype=float) + R_wb @ off)

@@ -56,6 +56,47 @@ def backend_fusion_config(base: FusionConfig, capabilities: object) -> FusionCon
         stream_timeout_ms=max(base.delay.stream_timeout_ms, WALL_CLOCK_STREAM_MS)))
 
 
+@dataclass(frozen=True)
+class CameraMount:
+    """(issue 15) The camera-to-body extrinsics the mission flies: ``source: backend`` takes
+    what the backend declares (the simulator: its own mount; a Tello: 12 deg down; an
+    AR.Drone: level, 12 cm ahead); ``source: config`` flies ``offset_body_m`` (body frame:
+    x forward, y left, z up) and ``pitch_down_rad`` (below level) as given -- a measured
+    mount. A run's ``config.yaml`` records the mount it flew as ``source: config``."""
+
+    source: str = "backend"
+    offset_body_m: tuple[float, float, float] = (0.12, 0.0, 0.0)
+    pitch_down_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.source not in ("backend", "config"):
+            raise ConfigError(f"camera_mount.source must be 'backend' or 'config', got "
+                              f"{self.source!r}")
+        if len(self.offset_body_m) != 3 or not all(
+                math.isfinite(v) and abs(v) <= 1.0 for v in self.offset_body_m):
+            raise ConfigError("camera_mount.offset_body_m must be three finite numbers within "
+                              f"1 m of the body centre, got {self.offset_body_m!r}")
+        if not (math.isfinite(self.pitch_down_rad) and abs(self.pitch_down_rad) <= math.pi / 2):
+            raise ConfigError("camera_mount.pitch_down_rad must be within +-pi/2, got "
+                              f"{self.pitch_down_rad!r}")
+
+
+def resolve_camera_mount(cfg: MissionConfig, capabilities: object | None) -> MissionConfig:
+    """``cfg`` with its camera mount made explicit (``source: config``) and the filter's
+    extrinsics (``fusion.t_body_cam_m``, ``fusion.camera_pitch_down_rad``) set from it.
+    Without capabilities (a bare drone in a test) and ``source: backend``: ``cfg`` as it is."""
+    mount = cfg.camera_mount
+    if mount.source == "backend":
+        if capabilities is None:
+            return cfg
+        mount = CameraMount("config", tuple(float(v) for v in getattr(  # type: ignore[arg-type]
+            capabilities, "camera_offset_body_m", (0.0, 0.0, 0.0))),
+            float(getattr(capabilities, "camera_pitch_down_rad", 0.0)))
+    fusion = dataclasses.replace(cfg.fusion, t_body_cam_m=mount.offset_body_m,
+                                 camera_pitch_down_rad=mount.pitch_down_rad)
+    return dataclasses.replace(cfg, camera_mount=mount, fusion=fusion)
+
+
 #: (issue 15) a hardware backend's SLAM stream holds the filter back at least this long
 WALL_CLOCK_STREAM_MS = 1000.0
 
@@ -234,6 +275,9 @@ class MissionConfig:
     # (issue 12) on a hardware backend, the filter's control delay and motion model come
     # from the backend (backend_fusion_config); False: fly ``fusion`` as given
     fusion_from_backend: bool = True
+    # (issue 15) the camera-to-body extrinsics (sets fusion.t_body_cam_m and
+    # fusion.camera_pitch_down_rad; resolve_camera_mount)
+    camera_mount: CameraMount = field(default_factory=CameraMount)
     control: ControlConfig = field(default_factory=lambda: ControlConfig(target=_final_target()))
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)

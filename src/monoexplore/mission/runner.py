@@ -43,7 +43,12 @@ from monoexplore.messages import (
 )
 from monoexplore.mission.commands import CommandSource, OperatorCommand
 from monoexplore.mission.communication import CommunicationNode
-from monoexplore.mission.config import MissionConfig, backend_fusion_config, mission_config_yaml
+from monoexplore.mission.config import (
+    MissionConfig,
+    backend_fusion_config,
+    mission_config_yaml,
+    resolve_camera_mount,
+)
 from monoexplore.mission.evaluation import RunRecord, TruthLog, evaluate_run
 from monoexplore.mission.nodes import (
     FAULT,
@@ -67,6 +72,9 @@ class Mission:
 
     def __init__(self, drone: Drone, config: MissionConfig, auto_start: bool = True,
                  fault_hooks: object | None = None, capabilities: object | None = None) -> None:
+        # (issue 15) the camera-to-body extrinsics the backend declares, unless the run
+        # config gives measured ones
+        config = resolve_camera_mount(config, capabilities)
         m = config.mission
         self.config, self.drone = config, drone
         # the sensor topics' rates and staleness from what the backend declares
@@ -303,7 +311,7 @@ def explore(room: object, seed: int, out_dir: str | Path, strategy: str = "dynam
     record: RunRecord | None = None
     error: BaseException | None = None
     stage_cpu: dict[str, float] | None = None
-    config_yaml = mission_config_yaml(cfg)
+    config_yaml = mission_config_yaml(mission.config)  # the camera mount as flown
     atomic_write(out / "config.yaml", config_yaml)  # what replay and a re-run use
     meta = {"room": room_name, "seed": str(seed), "strategy": strategy,
             "config_yaml": config_yaml}

@@ -92,7 +92,7 @@ class SimDrone:
         )
         self._recorder = TruthRecorder(scene.clearance, self._dt_ns)
         self._truth = TruthProbe(self._dyn, self._recorder, cfg.sensors.camera_offset_body_m,
-                                 self._clock)  # fmt: skip
+                                 self._clock, cfg.sensors.camera_pitch_down_rad)  # fmt: skip
         self._renderer = renderer
         self._cmd = CmdVel()
         self._tick_ns = self._clock.now_ns()

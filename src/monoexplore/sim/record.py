@@ -20,7 +20,7 @@ from monoexplore import __version__
 from monoexplore.clock import ns_to_s, s_to_ns
 from monoexplore.dataset import EurocWriter
 from monoexplore.errors import DatasetError, MonoexploreError
-from monoexplore.geometry.transforms import R_BODY_CAM, make_T, rpy_to_quat
+from monoexplore.geometry.transforms import body_cam_rotation, make_T, rpy_to_quat
 from monoexplore.messages import Altimeter, FlightState, Image, Navdata
 from monoexplore.sim.drone import SimConfig, SimDrone
 from monoexplore.sim.privileged import TrajectoryFollower
@@ -139,7 +139,9 @@ def record_dataset(
     traj = make_trajectory(trajectory, room, seconds)
     drone = _ScriptedSim(room, seed)
     out = Path(out_dir)
-    T_body_cam = make_T(R_BODY_CAM, drone.config.sensors.camera_offset_body_m)
+    sensors = drone.config.sensors
+    T_body_cam = make_T(body_cam_rotation(sensors.camera_pitch_down_rad),
+                        sensors.camera_offset_body_m)
     info = {
         "room": room.name,
         "room_spec": str(room_spec) if not isinstance(room_spec, Room) else room.name,

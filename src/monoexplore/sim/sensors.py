@@ -44,6 +44,7 @@ class SensorConfig:
     camera_latency_s: float = 0.1
     camera_drop_prob: float = 0.0
     camera_offset_body_m: tuple[float, float, float] = (0.12, 0.0, 0.0)
+    camera_pitch_down_rad: float = 0.0  # (issue 15) the mount below level (a Tello: ~12 deg)
     # navdata
     navdata_rate_hz: float = 200.0
     navdata_latency_s: float = 0.03
@@ -303,6 +304,7 @@ class SensorSuite:
             s.pitch,
             s.yaw,
             np.array(self.config.camera_offset_body_m),
+            self.config.camera_pitch_down_rad,
         )
 
     def _image(self, now_ns: int, s: VehicleState) -> Image | None:

@@ -88,10 +88,12 @@ class TruthProbe:
         recorder: TruthRecorder,
         camera_offset_body_m: tuple[float, float, float],
         clock: Clock,
+        camera_pitch_down_rad: float = 0.0,
     ) -> None:
         self._dyn = dynamics
         self._rec = recorder
         self._cam_offset = np.asarray(camera_offset_body_m, dtype=float)
+        self._cam_pitch = float(camera_pitch_down_rad)
         self._clock = clock
 
     # --- pose and motion -----------------------------------------------------------------
@@ -143,7 +145,8 @@ class TruthProbe:
     @property
     def T_world_cam(self) -> np.ndarray:
         s = self._dyn.state
-        return camera_pose_world(self.position, s.roll, s.pitch, s.yaw, self._cam_offset)
+        return camera_pose_world(self.position, s.roll, s.pitch, s.yaw, self._cam_offset,
+                                 self._cam_pitch)
 
     # --- flight and statistics -----------------------------------------------------------
 
