@@ -47,6 +47,11 @@ def test_the_backend_flies_the_emulated_tello(emulator):
         assert navs[-1].state is FlightState.LANDED and navs[-1].battery_pct > 90
         now = drone.clock.now_ns()
         assert all(m.header.stamp_ns < now for m in msgs)
+        # (issue 15) the emulator stamps each frame's capture and send times: the camera
+        # latency is at least the simulated camera's own 100 ms, the wire's part less
+        lat = np.array(backend.diagnostics.latency_ms())
+        assert len(lat) >= len(imgs) and np.all(lat[:, 0] >= 100.0)
+        assert np.all((lat[:, 1] > 0.0) & (lat[:, 1] < lat[:, 0]))
 
         drone.takeoff()
         t_end = time.monotonic() + 20

@@ -211,3 +211,42 @@ def test_an_emulators_truth_log_is_a_tum_trajectory_and_a_summary(tmp_path):
     assert abs(t - _time.time()) < 60 and (x, y, z) == (1.0, 2.0, 0.5)
     assert (qx, qy) == (0.0, 0.0) and (qz, qw) == pytest.approx((math.sqrt(0.5),) * 2, abs=1e-6)
     assert json.loads((tmp_path / "t.json").read_text()) == {"collisions": 0}
+
+
+def test_an_emulators_capture_stamp_rides_in_an_sei_before_the_first_slice():
+    """(issue 15) The capture and send times an emulator writes (microseconds) come back from
+    the access unit, through the Tello's packetisation and our frame assembler, and PyAV
+    decodes the stamped frame; an access unit without the stamp gives None."""
+    import numpy as np
+
+    from monoexplore.backends.h264 import (
+        capture_stamp,
+        capture_stamp_sei,
+        nal_type,
+        nal_units,
+        with_nal_before_first_slice,
+    )
+    from monoexplore.backends.tello.protocol import FrameAssembler, packetize
+    from monoexplore.emulate.link import H264Encoder
+
+    enc = H264Encoder(160, 120, 30.0)
+    img = (np.indices((120, 160)).sum(axis=0) % 256).astype(np.uint8)
+    au = enc.encode(img)[0]
+    assert capture_stamp(au) is None
+    stamped = with_nal_before_first_slice(au, capture_stamp_sei(1766512345.123456,
+                                                                1766512345.223457))
+    types = [nal_type(n) for n in nal_units(stamped)]
+    first_slice = next(i for i, t in enumerate(types) if t in (1, 5))
+    assert types[first_slice - 1] == 6 and types[:2] == [7, 8]
+    asm, out = FrameAssembler(), []
+    for d in packetize(stamped):
+        out += asm.feed(d)
+    assert len(out) == 1
+    cap, sent = capture_stamp(out[0])
+    assert cap == pytest.approx(1766512345.123456, abs=1e-6)
+    assert sent == pytest.approx(1766512345.223457, abs=1e-6)
+    import av
+
+    codec = av.CodecContext.create("h264", "r")
+    frames = codec.decode(av.Packet(out[0]))
+    assert len(frames) == 1 and frames[0].width == 160

@@ -14,6 +14,10 @@ from monoexplore.errors import ConfigError
 from monoexplore.messages import Altimeter, Image, Navdata
 
 
+def _pct(values: np.ndarray, q: float) -> float | None:
+    return None if len(values) == 0 else round(float(np.percentile(values, q)), 2)
+
+
 def drone_check(spec: str, seconds: float = 5.0, **options: Any) -> dict[str, Any]:
     """Open ``spec``, collect ``seconds`` of sensor messages on the ground, close. Returns
     battery, video fps and decode time, navdata and altimeter rates, the command round trip
@@ -43,6 +47,7 @@ def drone_check(spec: str, seconds: float = 5.0, **options: Any) -> dict[str, An
         diag = backend.diagnostics
         rtt = diag.round_trip_ms(5) if diag is not None else None
         decode = diag.decode_ms() if diag is not None else []
+        lat = np.array(diag.latency_ms() if diag is not None else [], dtype=float).reshape(-1, 2)
         counters = diag.counters() if diag is not None else None
     finally:
         backend.close()
@@ -56,6 +61,11 @@ def drone_check(spec: str, seconds: float = 5.0, **options: Any) -> dict[str, An
         "command_rtt_ms_p50": None if not rtt else round(float(np.median(rtt)), 2),
         "decode_ms_p50": None if not decode else round(float(np.median(decode)), 2),
         "decode_ms_p99": None if not decode else round(float(np.percentile(decode, 99)), 2),
+        # (issue 15) only against our emulators (they stamp each frame's capture and send
+        # times in an SEI); null for a real drone
+        "camera_latency_ms_p50": _pct(lat[:, 0], 50), "camera_latency_ms_p95": _pct(lat[:, 0], 95),
+        "wire_latency_ms_p50": _pct(lat[:, 1], 50), "wire_latency_ms_p95": _pct(lat[:, 1], 95),
+        "latency_frames": len(lat),
         "link_counters": counters,
         "declared": {"camera_rate_hz": c.camera_rate_hz, "navdata_rate_hz": c.navdata_rate_hz,
                      "camera_latency_s": c.camera_latency_s},

@@ -59,6 +59,9 @@ class _LinkStats(Protocol):
     @property
     def decode_ms(self) -> Iterable[float]: ...
 
+    @property
+    def latency_ms(self) -> Iterable[tuple[float, float]]: ...
+
 
 class LinkDiagnostics:
     """What ``drone check`` reads from a backend's link, and nothing that flies: the link's
@@ -78,3 +81,8 @@ class LinkDiagnostics:
 
     def decode_ms(self) -> list[float]:
         return list(self._stats.decode_ms)
+
+    def latency_ms(self) -> list[tuple[float, float]]:
+        """(issue 15) (capture -> decoded, sent -> decoded) ms of each frame an emulator
+        stamped (empty for a real drone: it stamps none)."""
+        return list(self._stats.latency_ms)

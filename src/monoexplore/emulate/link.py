@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from monoexplore.backends.h264 import capture_stamp_sei
 from monoexplore.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -155,11 +156,18 @@ class WallClockLoop:
 
     sim: Any
     _t0: float = 0.0
+    _unix0: float = 0.0
+
+    def capture_sei(self, stamp_ns: int) -> bytes:
+        """(issue 15) the SEI stamp of a frame captured at simulator time ``stamp_ns``, sent
+        to the encoder now: a client on the same clock measures its camera latency."""
+        return capture_stamp_sei(self._unix0 + stamp_ns * 1e-9, time.time())
 
     def run(self, seconds: float | None = None, stop: Any = None) -> None:
         """Serve until ``seconds`` of wall time have passed, or ``stop`` (an Event) is set,
         or Ctrl-C; ``_finish`` runs in every case."""
         self._t0 = time.monotonic()
+        self._unix0 = time.time()  # the simulator's t = 0 on the unix clock (frame stamps)
         sim_ns = 0
         try:
             while True:

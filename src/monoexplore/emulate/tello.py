@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from monoexplore.backends.h264 import with_nal_before_first_slice
 from monoexplore.backends.tello.protocol import (
     TelloPorts,
     TelloProtocolError,
@@ -225,8 +226,9 @@ class TelloEmulator(WallClockLoop):
             if self._encoder is None:
                 self._encoder = H264Encoder(m.width, m.height, self.fps)
             t = time.monotonic_ns()
+            sei = self.capture_sei(m.header.stamp_ns)  # (issue 15) for the latency figure
             for au in self._encoder.encode(m.data):
-                for d in packetize(au):
+                for d in packetize(with_nal_before_first_slice(au, sei)):
                     self.outbox.put(d, (self.client, self.ports.video), t)
                     self.counters["video_datagrams"] += 1
             self.counters["frames"] += 1

@@ -36,6 +36,7 @@ from monoexplore.backends.ardrone.protocol import (
     navdata_from_packet,
     parse_navdata,
 )
+from monoexplore.backends.h264 import capture_stamp, latency_ms
 from monoexplore.backends.wallclock import LinkDiagnostics, WallClockDrone
 from monoexplore.drone.interface import SensorMessage
 from monoexplore.errors import ConfigError, MonoexploreError
@@ -90,6 +91,8 @@ class ArdroneDrone(WallClockDrone):
         self.counters = {"navdata": 0, "bad_navdata": 0, "old_navdata": 0, "frames": 0,
                          "frames_replaced": 0, "decode_errors": 0}
         self.decode_ms: deque[float] = deque(maxlen=1000)
+        # (issue 15) per frame an emulator stamped: (capture -> decoded, sent -> decoded) ms
+        self.latency_ms: deque[tuple[float, float]] = deque(maxlen=1000)
         self._hseq = {"navdata": 0, "altimeter": 0, "camera": 0}
         self._at = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._nav = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -257,6 +260,7 @@ class ArdroneDrone(WallClockDrone):
             for _h, payload in reader.feed(data):
                 now = time.monotonic_ns()
                 t0 = time.perf_counter()
+                stamp = capture_stamp(payload)
                 try:
                     frames = codec.decode(av.Packet(payload))
                 except av.error.FFmpegError:
@@ -265,6 +269,8 @@ class ArdroneDrone(WallClockDrone):
                 for fr in frames:
                     img = fr.to_ndarray(format="gray")
                     self.decode_ms.append((time.perf_counter() - t0) * 1e3)
+                    if stamp is not None:
+                        self.latency_ms.append(latency_ms(stamp))
                     with self._lock:
                         if self._frame is not None:
                             self.counters["frames_replaced"] += 1

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from monoexplore.backends.h264 import capture_stamp, latency_ms
 from monoexplore.backends.tello.protocol import (
     VIDEO_MTU,
     FrameAssembler,
@@ -68,6 +69,8 @@ class TelloClient:
                          "decode_errors": 0, "video_datagrams": 0, "stale_replies": 0}
         self.last_state_ns: int | None = None
         self.decode_ms: deque[float] = deque(maxlen=1000)  # per decoded frame, newest last
+        # (issue 15) per frame an emulator stamped: (capture -> decoded, sent -> decoded) ms
+        self.latency_ms: deque[tuple[float, float]] = deque(maxlen=1000)
         self._threads = [threading.Thread(target=self._state_loop, name="tello-state",
                                           daemon=True),
                          threading.Thread(target=self._video_loop, name="tello-video",
@@ -186,6 +189,7 @@ class TelloClient:
             for au in assembler.feed(data):
                 now = time.monotonic_ns()
                 t0 = time.perf_counter()
+                stamp = capture_stamp(au)
                 try:
                     frames = codec.decode(av.Packet(au))
                 except av.error.FFmpegError as exc:  # joined mid-stream, a lost datagram
@@ -196,6 +200,8 @@ class TelloClient:
                     img = fr.to_ndarray(format="gray")
                     f = VideoFrame(now, img, (time.perf_counter() - t0) * 1e3)
                     self.decode_ms.append(f.decode_ms)
+                    if stamp is not None:
+                        self.latency_ms.append(latency_ms(stamp))
                     with self._frame_lock:
                         if self._frame is not None:
                             self.counters["frames_replaced"] += 1
