@@ -764,8 +764,12 @@ def cmd_drone_check(args: argparse.Namespace) -> int:
 
     result = drone_check(args.drone, args.seconds, **_backend_options(args))
     for k in ("backend", "battery_pct", "video_fps", "image_size", "decode_ms_p50",
-              "navdata_hz", "altimeter_hz", "command_rtt_ms_p50", "connect_s"):
-        print(f"{k:20s} {result[k]}")
+              "camera_latency_ms_p50", "wire_latency_ms_p50", "navdata_hz", "altimeter_hz",
+              "command_rtt_ms_p50", "connect_s"):
+        note = ""
+        if k.endswith("latency_ms_p50") and result[k] is None:
+            note = "  (measured only against our emulators: a real drone stamps no frames)"
+        print(f"{k:22s} {result[k]}{note}")
     if args.json:
         atomic_write(Path(args.json), json.dumps(result, indent=2) + "\n")
     return 0
