@@ -169,3 +169,29 @@ def test_auto_land_after_fifteen_silent_seconds(monkeypatch):
     finally:
         c.close()
         e.close()
+
+
+def test_record_writes_a_hardware_dataset_without_ground_truth(emulator, tmp_path):
+    """Issue 15: ``record --drone tello`` records the drone's own streams, motors off, into a
+    EuRoC dataset that our reader opens: frames at the stream's rate, navdata and altimeter
+    rows, the Tello's declared mount (12 deg down) as the camera's T_BS, no ground-truth row,
+    and the dataset marked complete."""
+    import math
+
+    from monoexplore.backends.record import record_drone
+    from monoexplore.backends.tello.drone import TelloConfig
+    from monoexplore.dataset.euroc import EurocDataset
+
+    out = tmp_path / "ds"
+    res = record_drone("tello:127.0.0.1", 3.0, out,
+                       tello_config=TelloConfig(ports=emulator.ports))
+    ds = EurocDataset(out)
+    assert res["camera_messages"] == len(ds) and len(ds) >= 20  # the fixture streams 10 fps
+    assert ds.load_image(0).shape[:2] == (720, 960)
+    assert 20 <= len(ds.navdata()) <= 45 and len(ds.altimeter()) == len(ds.navdata())
+    optical_axis = ds.T_body_cam[:3, 2]
+    assert math.degrees(math.asin(-optical_axis[2])) == pytest.approx(12.0)
+    assert ds.info["ground_truth"].startswith("none") and ds.info["complete"] is True
+    gt = out / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    assert len(gt.read_text().strip().splitlines()) == 1  # the header alone
+    assert emulator.emu.truth.flight_state is FlightState.LANDED  # nothing flew

@@ -92,8 +92,23 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    from monoexplore.backends import parse_drone_spec
+    from monoexplore.errors import ConfigError
     from monoexplore.sim.record import record_dataset
 
+    options = _backend_options(args)  # a hardware drone's --ports / --camera, checked first
+    name, _ = parse_drone_spec(args.drone)
+    if name != "sim":
+        if args.room is not None or args.trajectory is not None:
+            raise ConfigError(f"record --drone {args.drone}: --room and --trajectory are the "
+                              "simulator's (a hardware drone is carried by hand, not flown)")
+        from monoexplore.backends.record import record_drone
+
+        _out_dir(args.out, args.force)
+        _print_json(record_drone(args.drone, args.seconds, args.out, **options))
+        return 0
+    if args.room is None or args.trajectory is None:
+        raise ConfigError("record --drone sim needs --room and --trajectory")
     _out_dir(args.out, args.force)
     result = record_dataset(
         args.room, args.trajectory, args.seconds, args.out, seed=args.seed, progress=True
@@ -380,15 +395,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="PNG file to write")
     s.set_defaults(func=cmd_render)
 
-    s = sub.add_parser("record", help="fly a scripted trajectory and record a EuRoC dataset")
-    s.add_argument("--room", required=True, help=room_help)
-    s.add_argument("--trajectory", required=True, choices=["survey", "rotation", "init"])
-    s.add_argument("--seconds", type=_flight_seconds, default=60.0, help="(0, 3600]")
-    s.add_argument("--seed", type=_nonnegative_int, default=0)
-    s.add_argument("--out", required=True, help="dataset folder to create")
-    s.add_argument("--force", action="store_true", help="write over a folder that holds files")
-    s.set_defaults(func=cmd_record)
-
     s = sub.add_parser("demo", help="record the scripted survey of a room and draw it")
     s.add_argument("--room", default="airlab", help=room_help)
     s.add_argument("--seed", type=_nonnegative_int, default=1)
@@ -402,6 +408,20 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--camera", default=None, metavar="CAMERA.yaml",
                        help="a hardware drone's calibration (ROS camera_info YAML, from "
                        "`monoexplore calibrate`) instead of the backend's default")
+
+    s = sub.add_parser("record", help="record a EuRoC dataset: the simulator flying a scripted "
+                       "trajectory (with ground truth), or a hardware drone's streams with its "
+                       "motors off, carried by hand")
+    s.add_argument("--room", default=None, help=room_help + " (the simulator only)")
+    s.add_argument("--trajectory", default=None, choices=["survey", "rotation", "init"],
+                   help="the simulator's scripted flight (required with --drone sim)")
+    s.add_argument("--seconds", type=_flight_seconds, default=60.0, help="(0, 3600]")
+    s.add_argument("--seed", type=_nonnegative_int, default=0)
+    s.add_argument("--out", required=True, help="dataset folder to create")
+    s.add_argument("--force", action="store_true", help="write over a folder that holds files")
+    s.add_argument("--drone", default="sim", metavar="NAME[:HOST]", help=DRONE_HELP)
+    hardware_args(s)
+    s.set_defaults(func=cmd_record)
 
     strategies = ["dynamic", "circle", "star", "double_half_star", "nearest_frontier"]
     s = sub.add_parser("explore", help="fly an autonomous exploration mission (the main job)")
