@@ -15,8 +15,8 @@ from typing import Any
 
 from monoexplore import __version__
 from monoexplore.backends.registry import open_backend
-from monoexplore.dataset.euroc import EurocWriter
-from monoexplore.errors import ConfigError, DatasetError, MonoexploreError
+from monoexplore.dataset.euroc import EurocWriter, make_dataset_folder
+from monoexplore.errors import ConfigError, MonoexploreError
 from monoexplore.geometry.transforms import body_cam_rotation, make_T
 from monoexplore.messages import Altimeter, Image, Navdata
 
@@ -51,11 +51,7 @@ def record_drone(spec: str, seconds: float, out_dir: str | Path,
     interrupted = False
     wall0 = time.perf_counter()
     try:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise DatasetError(f"dataset folder {out}: cannot create it "
-                               f"({exc.strerror or exc})") from None
+        make_dataset_folder(out)
         with EurocWriter(out, drone.camera, T_body_cam, info,
                          camera_rate_hz=caps.camera_rate_hz) as writer:
             clock = drone.clock

@@ -108,6 +108,15 @@ class _Csv:
         self._f.close()
 
 
+def make_dataset_folder(path: Path) -> None:
+    """Create a dataset's folder (and its parents), or say in one line why it cannot be."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DatasetError(f"dataset folder {path}: cannot create it "
+                           f"({exc.strerror or exc})") from None
+
+
 class EurocWriter:
     """Streams a flight to disk. PNG encoding runs on a small thread pool (OpenCV releases the
     GIL), so recording keeps up with real time. Use as a context manager: rows already written

@@ -19,7 +19,8 @@ from tqdm import tqdm
 from monoexplore import __version__
 from monoexplore.clock import ns_to_s, s_to_ns
 from monoexplore.dataset import EurocWriter
-from monoexplore.errors import DatasetError, MonoexploreError
+from monoexplore.dataset.euroc import make_dataset_folder
+from monoexplore.errors import MonoexploreError
 from monoexplore.geometry.transforms import body_cam_rotation, make_T, rpy_to_quat
 from monoexplore.messages import Altimeter, FlightState, Image, Navdata
 from monoexplore.sim.drone import SimConfig, SimDrone
@@ -154,11 +155,7 @@ def record_dataset(
     }
     wall0 = time.perf_counter()
     try:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise DatasetError(f"dataset folder {out}: cannot create it "
-                               f"({exc.strerror or exc})") from None
+        make_dataset_folder(out)
         with EurocWriter(out, drone.camera, T_body_cam, info) as writer:
             worst = fly_and_record(drone, traj, writer, cfg, progress=progress)
             frames = writer.frames
