@@ -215,6 +215,42 @@ def test_the_camera_mount_is_the_backends_unless_the_run_config_gives_one():
         CameraMount("config", (0.0, 0.0, 0.0), math.nan)
 
 
+def test_the_disturbance_compensation_needs_tilt_set_point_sticks():
+    """Issue 14: the observer's compensation is a tilt command, so it takes the backend's
+    tilt per unit command (the simulator's and the AR.Drone's 12 deg) and is off for a
+    Tello, whose sticks fly its own velocity loop; a config that turned it off stays off."""
+    import dataclasses
+    import math
+
+    from monoexplore.backends.registry import (
+        ardrone_capabilities,
+        open_backend,
+        tello_capabilities,
+    )
+    from monoexplore.control.disturbance import DisturbanceConfig
+    from monoexplore.mission.config import MissionConfig
+    from monoexplore.mission.runner import disturbance_config
+
+    base = DisturbanceConfig()
+    sim = open_backend("sim", "airlab", 1)
+    try:
+        assert disturbance_config(base, sim.capabilities) == base  # the same observer
+    finally:
+        sim.close()
+    assert disturbance_config(base, ardrone_capabilities()).max_tilt_rad == pytest.approx(
+        math.radians(12.0))
+    assert not disturbance_config(base, tello_capabilities()).enabled
+    off = dataclasses.replace(base, enabled=False)
+    assert not disturbance_config(off, ardrone_capabilities()).enabled
+    assert disturbance_config(base, None) == base
+    m = Mission(_StubDrone(), MissionConfig(inline_mapper=True), auto_start=False,
+                capabilities=tello_capabilities())
+    try:
+        assert m.control.disturbance is None
+    finally:
+        m.slam.close()
+
+
 def test_on_a_wall_clock_the_loop_never_waits_for_the_mapper():
     """Issue 15: the SLAM node's wait for a lagging mapper is the lockstep simulator's (its
     clock stops meanwhile); on a hardware backend it stopped the control loop for 2.6 s after

@@ -34,6 +34,11 @@ class DroneCapabilities:
     #: with ``source: config`` replaces it with a measured one
     camera_offset_body_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     camera_pitch_down_rad: float = 0.0
+    #: (issue 14) the tilt a unit roll/pitch command asks of the drone's attitude loop (the
+    #: AR.Drone's ``euler_angle_max``, 12 deg indoors), or None where sticks are not tilt
+    #: set-points (a Tello's fly its own velocity loop): the disturbance observer's
+    #: compensation needs it and is off without it
+    tilt_per_command_rad: float | None = None
 
     def __post_init__(self) -> None:
         for f in ("camera_rate_hz", "navdata_rate_hz", "altimeter_rate_hz",
@@ -126,7 +131,8 @@ def _open_sim(host: str | None, room: object, seed: int, options: Mapping[str, A
         navdata_rate_hz=s.navdata_rate_hz, navdata_has_velocity=True,
         altimeter_rate_hz=s.altimeter_rate_hz, altimeter_max_range_m=s.altimeter_max_range_m,
         control_delay_s=0.0, simulated=True, camera_offset_body_m=s.camera_offset_body_m,
-        camera_pitch_down_rad=s.camera_pitch_down_rad)
+        camera_pitch_down_rad=s.camera_pitch_down_rad,
+        tilt_per_command_rad=cfg.dynamics.max_tilt_rad)
     return Backend(DroneHandle(sim), sim.truth, caps, SimFaultHooks(sim))
 
 
@@ -173,7 +179,8 @@ def ardrone_capabilities(full_navdata: bool = True,
         name="ardrone", camera_rate_hz=30.0, camera_latency_s=camera_latency_s,
         navdata_rate_hz=rate, navdata_has_velocity=True, altimeter_rate_hz=rate,
         altimeter_max_range_m=6.0, control_delay_s=0.1, simulated=False,
-        camera_offset_body_m=ARDRONE_CAMERA_OFFSET_M)
+        camera_offset_body_m=ARDRONE_CAMERA_OFFSET_M,
+        tilt_per_command_rad=math.radians(12.0))  # euler_angle_max indoors (HARDWARE.md)
 
 
 def _open_ardrone(host: str | None, room: object, seed: int,

@@ -22,6 +22,7 @@ import yaml
 from monoexplore.bus import Bus, McapRecorder
 from monoexplore.bus.profile import CpuProfile, activate
 from monoexplore.control import PidController
+from monoexplore.control.disturbance import DisturbanceConfig
 from monoexplore.drone.faults import FaultKind
 from monoexplore.drone.interface import Drone
 from monoexplore.errors import ConfigError
@@ -67,6 +68,19 @@ from monoexplore.slam import Slam
 _MS = 1_000_000
 
 
+def disturbance_config(cfg: DisturbanceConfig, capabilities: object | None
+                       ) -> DisturbanceConfig:
+    """(issue 14) The observer's compensation turns the estimated force into tilt commands:
+    it needs the backend's tilt per unit command, and is off where the sticks are not tilt
+    set-points (a Tello). No capabilities (a bare drone in a test): as configured."""
+    if capabilities is None or not cfg.enabled:
+        return cfg
+    tilt = getattr(capabilities, "tilt_per_command_rad", None)
+    if tilt is None:
+        return dataclasses.replace(cfg, enabled=False)
+    return dataclasses.replace(cfg, max_tilt_rad=float(tilt))
+
+
 class Mission:
     """The nodes on one bus around one drone; ``tick()`` advances one control period."""
 
@@ -107,7 +121,7 @@ class Mission:
         self.control = ControlNode(self.bus, self.fusion, PidController(config.control.pid),
                                    m.min_range_m, m.max_height_m, m.vz_from_navdata,
                                    m.brake_speed_mps, m.brake_release_mps,
-                                   config.control.disturbance)
+                                   disturbance_config(config.control.disturbance, capabilities))
         self.comm = CommunicationNode(self.bus, self.fusion, self.control, config, auto_start)
         self.targets: list[tuple[float, float]] = []
         self.slam_cams: list[tuple[int, np.ndarray, int]] = []
