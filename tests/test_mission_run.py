@@ -3,6 +3,7 @@ loop), its files, its recording and its replay; a malformed room refused before 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -127,11 +128,13 @@ def test_builtin_rooms_include_the_acceptance_rooms():
 def test_the_run_folder_and_the_recording_carry_the_effective_config(run):
     import yaml
 
-    from monoexplore.mission.config import MissionConfig, load_mission_config
+    from monoexplore.mission.config import CameraMount, MissionConfig, load_mission_config
     from monoexplore.mission.runner import configure
 
     out, _ = run
     used = configure(MissionConfig(), "dynamic", FLIGHT_S)
-    assert load_mission_config(out / "config.yaml") == used  # a re-run flies the same tree
+    # the camera mount as flown: the backend's (the simulator's own) made explicit
+    flown = dataclasses.replace(used, camera_mount=CameraMount("config", (0.12, 0.0, 0.0), 0.0))
+    assert load_mission_config(out / "config.yaml") == flown  # a re-run flies the same tree
     meta = scan_recording(out / "run.mcap").metadata["monoexplore"]
     assert yaml.safe_load(meta["config_yaml"]) == yaml.safe_load((out / "config.yaml").read_text())
