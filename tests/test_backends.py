@@ -228,8 +228,7 @@ def test_the_disturbance_compensation_needs_tilt_set_point_sticks():
         tello_capabilities,
     )
     from monoexplore.control.disturbance import DisturbanceConfig
-    from monoexplore.mission.config import MissionConfig
-    from monoexplore.mission.runner import disturbance_config
+    from monoexplore.mission.config import MissionConfig, disturbance_config
 
     base = DisturbanceConfig()
     sim = open_backend("sim", "airlab", 1)

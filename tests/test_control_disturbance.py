@@ -11,10 +11,10 @@ import pytest
 from monoexplore.control.disturbance import (
     DisturbanceConfig,
     DisturbanceObserver,
-    rotate,
     tilt_acceleration,
 )
 from monoexplore.errors import ConfigError
+from monoexplore.geometry.transforms import to_map
 from monoexplore.messages import Altimeter, CmdVel, FlightState, Header, Navdata
 from monoexplore.sim.drone import SimConfig, SimDrone
 from monoexplore.sim.fake_scene import FakeScene
@@ -35,7 +35,7 @@ def model_flight(w=(0.3, -0.2), yaw=0.4, pitch=0.02, roll=-0.01, seconds=12.0, c
     """Exact data of the observer's own model: a constant tilt and a piecewise-constant force
     (``segments``: ``[(seconds, (wx, wy)), ...]``, else ``w`` for ``seconds``), Euler-integrated
     at the navdata rate (heading-frame velocities reported)."""
-    a = rotate(*tilt_acceleration(roll, pitch), yaw)
+    a = to_map(tilt_acceleration(roll, pitch), yaw)
     v, out, k = [0.0, 0.0], [], 0
     c, s = math.cos(yaw), math.sin(yaw)
     for length, force in segments or [(seconds, w)]:
@@ -80,7 +80,7 @@ def test_the_compensating_tilt_cancels_the_force_in_the_body_frame():
     assert out.linear_y == pytest.approx(math.atan(obs.w[0] / G) / tilt)
     # the acceleration that tilt gives, back through the model, is minus the force
     roll, pitch = -out.linear_y * tilt, out.linear_x * tilt
-    a = rotate(*tilt_acceleration(roll, pitch), math.pi / 2)
+    a = to_map(tilt_acceleration(roll, pitch), math.pi / 2)
     assert a[0] == pytest.approx(-obs.w[0], rel=1e-3) and a[1] == pytest.approx(0.0, abs=1e-3)
 
 

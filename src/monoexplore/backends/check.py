@@ -58,9 +58,9 @@ def drone_check(spec: str, seconds: float = 5.0, **options: Any) -> dict[str, An
         "video_fps": round(counts["camera"] / elapsed, 2), "image_size": size,
         "navdata_hz": round(counts["navdata"] / elapsed, 2),
         "altimeter_hz": round(counts["altimeter"] / elapsed, 2),
-        "command_rtt_ms_p50": None if not rtt else round(float(np.median(rtt)), 2),
-        "decode_ms_p50": None if not decode else round(float(np.median(decode)), 2),
-        "decode_ms_p99": None if not decode else round(float(np.percentile(decode, 99)), 2),
+        "command_rtt_ms_p50": _pct(np.asarray(rtt or [], dtype=float), 50),
+        "decode_ms_p50": _pct(np.asarray(decode, dtype=float), 50),
+        "decode_ms_p99": _pct(np.asarray(decode, dtype=float), 99),
         # (issue 15) only against our emulators (they stamp each frame's capture and send
         # times in an SEI); null for a real drone
         "camera_latency_ms_p50": _pct(lat[:, 0], 50), "camera_latency_ms_p95": _pct(lat[:, 0], 95),

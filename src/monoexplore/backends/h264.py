@@ -21,9 +21,14 @@ def nal_units(data: bytes) -> Iterator[bytes]:
         yield data[s:starts[k + 1] if k + 1 < len(starts) else len(data)]
 
 
+def _header_at(nal: bytes) -> int:
+    """Where the header byte of a NAL unit with its start code (3 or 4 bytes) is."""
+    return 4 if nal.startswith(b"\x00\x00\x00\x01") else 3
+
+
 def nal_type(nal: bytes) -> int:
     """The type (low five bits of the header byte) of a NAL unit with its start code."""
-    off = 4 if nal.startswith(b"\x00\x00\x00\x01") else 3
+    off = _header_at(nal)
     return nal[off] & 0x1F if len(nal) > off else -1
 
 
@@ -48,8 +53,7 @@ def capture_stamp(au: bytes) -> tuple[float, float] | None:
     for nal in nal_units(au):
         if nal_type(nal) != 6:
             continue
-        off = 4 if nal.startswith(b"\x00\x00\x00\x01") else 3
-        body = nal[off + 1:]
+        body = nal[_header_at(nal) + 1:]
         if len(body) < 2 or body[0] != 5:
             continue
         size = body[1]

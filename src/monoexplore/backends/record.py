@@ -17,7 +17,7 @@ from monoexplore import __version__
 from monoexplore.backends.registry import open_backend
 from monoexplore.dataset.euroc import EurocWriter, make_dataset_folder
 from monoexplore.errors import ConfigError, MonoexploreError
-from monoexplore.geometry.transforms import body_cam_rotation, make_T
+from monoexplore.geometry.transforms import body_cam_transform
 from monoexplore.messages import Altimeter, Image, Navdata
 
 _SPIN_NS = 20_000_000
@@ -37,7 +37,7 @@ def record_drone(spec: str, seconds: float, out_dir: str | Path,
         raise ConfigError("record --drone sim: the simulator records with --room and "
                           "--trajectory (ground truth included)")
     out = Path(out_dir)
-    T_body_cam = make_T(body_cam_rotation(caps.camera_pitch_down_rad), caps.camera_offset_body_m)
+    T_body_cam = body_cam_transform(caps.camera_offset_body_m, caps.camera_pitch_down_rad)
     info = {
         "drone": spec, "backend": caps.name, "seconds": float(seconds),
         "monoexplore_version": __version__,

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 from monoexplore.errors import ConfigError
 from monoexplore.fusion.config import ranged, validate_ranges
+from monoexplore.geometry.transforms import to_body, to_map
 from monoexplore.messages import CmdVel, FlightState, Navdata
 
 _G = 9.81
@@ -67,11 +68,6 @@ class DisturbanceConfig:
 def tilt_acceleration(roll: float, pitch: float) -> tuple[float, float]:
     """Heading-frame (forward, left) acceleration of a thrust that holds altitude."""
     return _G * math.tan(pitch), -_G * math.tan(roll) / math.cos(pitch)
-
-
-def rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return c * x - s * y, s * x + c * y
 
 
 class DisturbanceObserver:
@@ -106,7 +102,7 @@ class DisturbanceObserver:
         if not all(math.isfinite(v) for v in vals):
             return
         t, c = n.header.stamp_ns, self.config
-        vm = rotate(n.vx_mps, n.vy_mps, n.yaw_rad)
+        vm = to_map((n.vx_mps, n.vy_mps), n.yaw_rad)
         if self.v is None or self._t is None or (t - self._t) * 1e-9 > c.max_gap_s:
             self.v, self._t = list(vm), t
             return
@@ -114,7 +110,7 @@ class DisturbanceObserver:
         if dt <= 0.0:
             return
         self._t = t
-        a = rotate(*tilt_acceleration(n.roll_rad, n.pitch_rad), n.yaw_rad)
+        a = to_map(tilt_acceleration(n.roll_rad, n.pitch_rad), n.yaw_rad)
         r = (vm[0] - self.v[0], vm[1] - self.v[1])
         spike = math.hypot(*r) > c.max_residual_mps
         self.spikes += spike
@@ -151,8 +147,7 @@ class DisturbanceObserver:
         wx, wy = self.force()
         if wx == 0.0 and wy == 0.0:
             return cmd
-        c, s = math.cos(yaw), math.sin(yaw)
-        w_fwd, w_left = c * wx + s * wy, -s * wx + c * wy
+        w_fwd, w_left = to_body((wx, wy), yaw)
         # forward: pitch* = u_x max_tilt, g tan(pitch) = -w_fwd; left: roll* = -u_y max_tilt,
         # -g tan(roll) / cos(pitch) = -w_left (cos(pitch) ~ 1 at these tilts)
         tilt = self.config.max_tilt_rad

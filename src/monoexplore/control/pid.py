@@ -16,13 +16,13 @@ Structure (per axis, ``e`` = target - predicted pose, map frame):
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from monoexplore.control.config import PidGains
 from monoexplore.fusion.types import FilterState
+from monoexplore.geometry.transforms import to_body
 from monoexplore.geometry.transforms import wrap_angle as wrap  # one definition (issue 12)
 from monoexplore.messages import CmdVel
 
@@ -41,12 +41,6 @@ class Waypoint:
     @property
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
-
-
-def to_body(v_map_xy: np.ndarray, yaw: float) -> tuple[float, float]:
-    """Rotate a map-frame horizontal vector into the body frame: (forward, left)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return c * v_map_xy[0] + s * v_map_xy[1], -s * v_map_xy[0] + c * v_map_xy[1]
 
 
 def integral_increase(i: float, e_dt: float, cap: float, unwind_gain: float) -> float:

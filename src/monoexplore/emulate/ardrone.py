@@ -41,7 +41,7 @@ from monoexplore.backends.ardrone.protocol import (
     packet_from_navdata,
     parse_at,
 )
-from monoexplore.backends.h264 import nal_type, nal_units, with_nal_before_first_slice
+from monoexplore.backends.h264 import nal_type, nal_units
 from monoexplore.emulate.link import (
     H264Encoder,
     LinkFaults,
@@ -226,9 +226,7 @@ class ArdroneEmulator(WallClockLoop):
         elif isinstance(m, Image) and self.video_client is not None:
             if self._encoder is None:
                 self._encoder = H264Encoder(m.width, m.height, 30.0, gop=15)
-            sei = self.capture_sei(m.header.stamp_ns)  # (issue 15) for the latency figure
-            for au in self._encoder.encode(m.data):
-                au = with_nal_before_first_slice(au, sei)
+            for au in self.stamped(self._encoder.encode(m.data), m.header.stamp_ns):
                 nals = list(nal_units(au))
                 idr = any(nal_type(n) == 5 for n in nals)
                 sps = sum(len(n) for n in nals if nal_type(n) == 7)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from monoexplore.backends.h264 import capture_stamp_sei
+from monoexplore.backends.h264 import capture_stamp_sei, with_nal_before_first_slice
 from monoexplore.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -158,10 +158,12 @@ class WallClockLoop:
     _t0: float = 0.0
     _unix0: float = 0.0
 
-    def capture_sei(self, stamp_ns: int) -> bytes:
-        """(issue 15) the SEI stamp of a frame captured at simulator time ``stamp_ns``, sent
-        to the encoder now: a client on the same clock measures its camera latency."""
-        return capture_stamp_sei(self._unix0 + stamp_ns * 1e-9, time.time())
+    def stamped(self, access_units: list[bytes], stamp_ns: int) -> list[bytes]:
+        """(issue 15) the encoded frame's access units, each with the SEI stamp of its
+        capture at simulator time ``stamp_ns`` and of now (sent to the encoder): a client on
+        the same clock measures its camera latency."""
+        sei = capture_stamp_sei(self._unix0 + stamp_ns * 1e-9, time.time())
+        return [with_nal_before_first_slice(au, sei) for au in access_units]
 
     def run(self, seconds: float | None = None, stop: Any = None) -> None:
         """Serve until ``seconds`` of wall time have passed, or ``stop`` (an Event) is set,

@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from monoexplore.backends.h264 import with_nal_before_first_slice
 from monoexplore.backends.tello.protocol import (
     TelloPorts,
     TelloProtocolError,
@@ -226,9 +225,8 @@ class TelloEmulator(WallClockLoop):
             if self._encoder is None:
                 self._encoder = H264Encoder(m.width, m.height, self.fps)
             t = time.monotonic_ns()
-            sei = self.capture_sei(m.header.stamp_ns)  # (issue 15) for the latency figure
-            for au in self._encoder.encode(m.data):
-                for d in packetize(with_nal_before_first_slice(au, sei)):
+            for au in self.stamped(self._encoder.encode(m.data), m.header.stamp_ns):
+                for d in packetize(au):
                     self.outbox.put(d, (self.client, self.ports.video), t)
                     self.counters["video_datagrams"] += 1
             self.counters["frames"] += 1

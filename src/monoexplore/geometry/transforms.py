@@ -22,6 +22,24 @@ R_BODY_CAM = np.array(
 )
 
 
+def to_body(v_map_xy, yaw: float) -> tuple[float, float]:
+    """Rotate a map-frame horizontal vector into the body frame: (forward, left)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * v_map_xy[0] + s * v_map_xy[1], -s * v_map_xy[0] + c * v_map_xy[1]
+
+
+def to_map(v_body_xy, yaw: float) -> tuple[float, float]:
+    """Rotate a body-frame horizontal vector (forward, left) into the map frame."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * v_body_xy[0] - s * v_body_xy[1], s * v_body_xy[0] + c * v_body_xy[1]
+
+
+def body_cam_transform(offset_body_m, pitch_down_rad: float = 0.0) -> np.ndarray:
+    """``T_body_cam`` (4x4) of a front camera ``offset_body_m`` from the body centre, pitched
+    down by ``pitch_down_rad`` (what a dataset's camera ``T_BS`` records)."""
+    return make_T(body_cam_rotation(pitch_down_rad), np.asarray(offset_body_m, dtype=float))
+
+
 def body_cam_rotation(pitch_down_rad: float = 0.0) -> np.ndarray:
     """``R_body_cam`` of a front camera pitched down by ``pitch_down_rad`` from level (the
     Tello's is ~12 deg down): a turn about the body's y (left) axis of the level camera's

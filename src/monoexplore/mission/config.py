@@ -19,6 +19,7 @@ import yaml
 from monoexplore.bus import EncodeOptions, RecorderConfig
 from monoexplore.config import from_mapping, to_mapping
 from monoexplore.control.config import ControlConfig, TargetConfig
+from monoexplore.control.disturbance import DisturbanceConfig
 from monoexplore.drone.faults import FaultKind, FaultSpec
 from monoexplore.errors import ConfigError
 from monoexplore.explore.blank_view import BlankViewConfig
@@ -95,6 +96,19 @@ def resolve_camera_mount(cfg: MissionConfig, capabilities: object | None) -> Mis
     fusion = dataclasses.replace(cfg.fusion, t_body_cam_m=mount.offset_body_m,
                                  camera_pitch_down_rad=mount.pitch_down_rad)
     return dataclasses.replace(cfg, camera_mount=mount, fusion=fusion)
+
+
+def disturbance_config(cfg: DisturbanceConfig, capabilities: object | None
+                       ) -> DisturbanceConfig:
+    """(issue 14) The observer's compensation turns the estimated force into tilt commands:
+    it needs the backend's tilt per unit command, and is off where the sticks are not tilt
+    set-points (a Tello). No capabilities (a bare drone in a test): as configured."""
+    if capabilities is None or not cfg.enabled:
+        return cfg
+    tilt = getattr(capabilities, "tilt_per_command_rad", None)
+    if tilt is None:
+        return dataclasses.replace(cfg, enabled=False)
+    return dataclasses.replace(cfg, max_tilt_rad=float(tilt))
 
 
 #: (issue 15) a hardware backend's SLAM stream holds the filter back at least this long

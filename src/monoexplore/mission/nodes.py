@@ -29,7 +29,6 @@ from monoexplore.bus import Bus, Latest, Liveness
 from monoexplore.control import AltitudeCheckConfig, PidController, Waypoint
 from monoexplore.control.altitude_check import altitude_check_step
 from monoexplore.control.disturbance import DisturbanceConfig, DisturbanceObserver
-from monoexplore.control.pid import to_body
 from monoexplore.drone.faults import FaultyDrone
 from monoexplore.drone.interface import Drone
 from monoexplore.errors import SensorError
@@ -41,7 +40,7 @@ from monoexplore.explore.floor_view import FloorView, FloorViewConfig
 from monoexplore.fusion import SlamObservation, StateEstimator
 from monoexplore.fusion.types import FilterState, FusionEvent, S
 from monoexplore.geometry.camera import CameraModel
-from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix
+from monoexplore.geometry.transforms import matrix_to_quat, quat_to_matrix, to_body, to_map
 from monoexplore.messages import (
     Altimeter,
     CmdVel,
@@ -514,10 +513,8 @@ class ControlNode:
         t = n.header.stamp_ns
         if self._nav_t is not None and t > self._nav_t and math.isfinite(
                 n.vx_mps + n.vy_mps + n.yaw_rad):
-            c, s_ = math.cos(n.yaw_rad), math.sin(n.yaw_rad)
             dt = (t - self._nav_t) * 1e-9
-            self._odom += dt * np.array((c * n.vx_mps - s_ * n.vy_mps,
-                                         s_ * n.vx_mps + c * n.vy_mps))
+            self._odom += dt * np.array(to_map((n.vx_mps, n.vy_mps), n.yaw_rad))
         self._nav_t = t
 
     def _observe(self, n: Navdata) -> None:

@@ -22,7 +22,6 @@ import yaml
 from monoexplore.bus import Bus, McapRecorder
 from monoexplore.bus.profile import CpuProfile, activate
 from monoexplore.control import PidController
-from monoexplore.control.disturbance import DisturbanceConfig
 from monoexplore.drone.faults import FaultKind
 from monoexplore.drone.interface import Drone
 from monoexplore.errors import ConfigError
@@ -47,6 +46,7 @@ from monoexplore.mission.communication import CommunicationNode
 from monoexplore.mission.config import (
     MissionConfig,
     backend_fusion_config,
+    disturbance_config,
     mission_config_yaml,
     resolve_camera_mount,
 )
@@ -66,19 +66,6 @@ from monoexplore.mission.topics import mission_registry
 from monoexplore.slam import Slam
 
 _MS = 1_000_000
-
-
-def disturbance_config(cfg: DisturbanceConfig, capabilities: object | None
-                       ) -> DisturbanceConfig:
-    """(issue 14) The observer's compensation turns the estimated force into tilt commands:
-    it needs the backend's tilt per unit command, and is off where the sticks are not tilt
-    set-points (a Tello). No capabilities (a bare drone in a test): as configured."""
-    if capabilities is None or not cfg.enabled:
-        return cfg
-    tilt = getattr(capabilities, "tilt_per_command_rad", None)
-    if tilt is None:
-        return dataclasses.replace(cfg, enabled=False)
-    return dataclasses.replace(cfg, max_tilt_rad=float(tilt))
 
 
 class Mission:

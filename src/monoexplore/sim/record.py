@@ -21,7 +21,7 @@ from monoexplore.clock import ns_to_s, s_to_ns
 from monoexplore.dataset import EurocWriter
 from monoexplore.dataset.euroc import make_dataset_folder
 from monoexplore.errors import MonoexploreError
-from monoexplore.geometry.transforms import body_cam_rotation, make_T, rpy_to_quat
+from monoexplore.geometry.transforms import body_cam_transform, rpy_to_quat
 from monoexplore.messages import Altimeter, FlightState, Image, Navdata
 from monoexplore.sim.drone import SimConfig, SimDrone
 from monoexplore.sim.privileged import TrajectoryFollower
@@ -141,8 +141,7 @@ def record_dataset(
     drone = _ScriptedSim(room, seed)
     out = Path(out_dir)
     sensors = drone.config.sensors
-    T_body_cam = make_T(body_cam_rotation(sensors.camera_pitch_down_rad),
-                        sensors.camera_offset_body_m)
+    T_body_cam = body_cam_transform(sensors.camera_offset_body_m, sensors.camera_pitch_down_rad)
     info = {
         "room": room.name,
         "room_spec": str(room_spec) if not isinstance(room_spec, Room) else room.name,
