@@ -5,6 +5,7 @@ maths, the static server -- and a slow client that reads nothing (timing + memor
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 
@@ -362,8 +363,10 @@ def test_a_client_that_reads_nothing_does_not_slow_the_loop_or_grow_memory():
         s = _stalled_client(app.port)
         time.sleep(0.5)
         stalled = session.run(6.0)
-        (conn,) = app.server.clients
-        buffered = conn.transport.get_write_buffer_size()
+        stats = app.server_stats()
+        assert stats is not None and stats["connections"] == 1  # the stalled client
+        assert stats["pid"] != os.getpid()  # served by its own process, not the loop's
+        buffered = stats["max_buffered_bytes"]
         biggest = max(len(p) for p in (app.hub.latest(k) for k in ("camera", "telemetry")) if p)
         sent = app.producer.step_ms
         assert len(sent) > 100  # the producer kept producing (~30 payload rounds a second)
@@ -506,7 +509,7 @@ def test_twenty_churning_viewers_and_a_stalled_one_never_slow_the_loop_or_comman
         assert commands and all(c.authorised is False for c in commands)
         assert np.median(loaded) < np.median(base) + 2.0, (np.median(base), np.median(loaded))
         assert np.percentile(loaded, 99) < 20.0
-        assert len(app.server.clients) == 1  # only the stalled client is left
+        assert app.server_stats()["connections"] == 1  # only the stalled client is left
         assert (rss1 - rss0) / 1024 < 100  # MB: no per-connection leak
         stalled.close()
     finally:
@@ -586,3 +589,67 @@ def test_refused_commands_reach_the_mission_at_a_bounded_rate(monkeypatch):
     assert submitted[-1].reason == NO_TOKEN + " (+49 more refused by the station, not logged)"
     srv.on_command(wrong, "viewer", "127.0.0.1:4002")
     assert submitted[-1].reason == NO_TOKEN and len(submitted) == 4
+
+
+def _ws_command(port: int, query: str, command: str) -> dict:
+    """Connect, read the hello, send one command; the server's reply."""
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{port}/ws{query}", open_timeout=10) as ws:
+        assert json.loads(ws.recv(timeout=10))["type"] == "hello"
+        ws.send(json.dumps({"type": "command", "command": command}))
+        while True:
+            msg = json.loads(ws.recv(timeout=10))
+            if msg["type"] == "reply":
+                return msg
+
+
+def test_commands_cross_to_the_session_and_back_through_the_server_process():
+    """The server runs in its own process: an operator's command reaches the session's
+    submit in this one (authorised) and the session's refusal comes back as the reply's
+    text; a viewer's reaches it refused and is answered without waiting for the mission."""
+    session = SynthSession()
+    got: list[CommandRequest] = []
+
+    def submit(req: CommandRequest) -> str | None:
+        got.append(req)
+        return "refused: not now" if req.command is OperatorCommand.LAND else None
+
+    session.submit = submit
+    app = StationApp(session, session.cfg).start()
+    try:
+        assert app.server_stats()["pid"] != os.getpid()
+        ok = _ws_command(app.port, f"?token={app.token}", "takeoff")
+        assert ok["ok"] is True and ok["command"] == "takeoff"
+        no = _ws_command(app.port, f"?token={app.token}", "land")
+        assert no["ok"] is False and no["text"] == "refused: not now"
+        viewer = _ws_command(app.port, "", "takeoff")
+        assert viewer["ok"] is False and viewer["text"] == NO_TOKEN
+        deadline = time.monotonic() + 5.0
+        while len(got) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert [(r.command, r.authorised) for r in got] == [
+            (OperatorCommand.TAKEOFF, True), (OperatorCommand.LAND, True),
+            (OperatorCommand.TAKEOFF, False)]
+    finally:
+        app.stop(land=False)
+    assert not app.server.alive
+
+
+def test_the_loop_flies_on_when_the_server_process_dies():
+    """A killed server process takes the station away, not the mission: the loop keeps its
+    ticks, the producer keeps producing (into nothing), and stop() still returns."""
+    session = SynthSession()
+    app = StationApp(session, session.cfg).start()
+    try:
+        base = session.run(1.0)
+        app.server.process.kill()
+        app.server.process.join(5.0)
+        after = session.run(2.0)
+        assert not app.server.alive and app.server_stats() is None
+        assert len(after) > 0.8 * 2 * len(base)  # still ~50 ticks a second
+        assert np.median(after) < np.median(base) + 2.0
+    finally:
+        t0 = time.monotonic()
+        app.stop(land=False)
+        assert time.monotonic() - t0 < 10.0

@@ -437,7 +437,7 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
                 sys.stderr.write(
                     f"station-load {spec.name}: flight {flight:5.1f}/{spec.seconds:g} s, "
                     f"{phase.value}, tick p50 {np.median(ms) if ms else 0:.1f} ms (last 250), "
-                    f"{len(app.server.clients)} connections\n")
+                    f"{(app.server_stats() or {}).get('connections')} connections\n")
                 sys.stderr.flush()
             time.sleep(0.1)
         wall_s, cpu_s = time.perf_counter() - wall0, _cpu_s() - cpu0
@@ -447,10 +447,11 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
         tick = TickStats.of(window_ticks(list(session.ticks), takeoff_ns, spec.seconds))
         sessions, viewer_cpu = clients.finish() if clients is not None else ({}, None)
         time.sleep(SETTLE_S)
-        conns = list(app.server.clients)
+        stats = app.server_stats() or {}
+        n_conns = stats.get("connections")
         buffered = bound = None
-        if clients is not None and conns:
-            buffered = max(c.transport.get_write_buffer_size() for c in conns)
+        if clients is not None and n_conns:
+            buffered = stats.get("max_buffered_bytes")
             biggest = max((len(p) for k in PAYLOAD_KINDS if (p := app.hub.latest(k))),
                           default=0)
             bound = app.cfg.write_limit_bytes + biggest + BUFFER_SLACK_BYTES
@@ -465,7 +466,7 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
         process_cpu_s=round(cpu_s, 2), viewer_process_cpu_s=viewer_cpu,
         load_average=(round(load0, 2), round(load1, 2)),
         commands=tally_commands(list(session.requests), list(session.results), operator),
-        server_connections_end=len(conns), stalled_buffered_bytes=buffered,
+        server_connections_end=n_conns, stalled_buffered_bytes=buffered,
         stalled_buffer_bound_bytes=bound,
         takeoff_sim_s=None if takeoff_ns is None else round(takeoff_ns * 1e-9, 3),
         start_flight_s=start_flight_s, final_phase=comm.phase.value,

@@ -31,16 +31,26 @@ class StationConfig:
     # and the next logged one carries the count -- viewers in a reconnect loop cannot load
     # the mission's thread (20 of them: ~620 refused commands a second)
     refused_log_per_s: float = 5.0
+    # (issue 14) the web server runs in a process of its own (station/server_process.py): no
+    # viewer's handshake or message runs in the mission's interpreter. Its CPU priority is
+    # lowered by this much (os.nice): on a shared machine the drone's loop comes first and a
+    # viewer's frames come late instead. An operator's command waits at most this long for
+    # the mission's answer.
+    server_nice: int = 10
+    command_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("telemetry_hz", "camera_hz", "map_hz", "cloud_hz", "trajectory_spacing_s",
                      "send_period_s", "realtime_factor", "probe_period_s",
-                     "feature_pose_age_s", "refused_log_per_s"):
+                     "feature_pose_age_s", "refused_log_per_s", "command_timeout_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"station.{name} must be a positive number, got {v!r}")
         if not 0 <= self.port <= 65535:
             raise ConfigError(f"station.port must be in 0..65535, got {self.port!r}")
+        if not (isinstance(self.server_nice, int) and 0 <= self.server_nice <= 19):
+            raise ConfigError(f"station.server_nice must be an integer in 0..19, got "
+                              f"{self.server_nice!r}")
         if not 1 <= self.jpeg_quality <= 100:
             raise ConfigError("station.jpeg_quality must be in 1..100")
         for name in ("max_cloud_points", "max_features", "max_trajectory_points",
