@@ -1,5 +1,5 @@
 """Closed loop on the synthetic drone: StateEstimator + PID + mission steps, with a fake SLAM
-whose map appears only after autoInit's two keyframes (with a climb between them)."""
+that initialises on its own, as ours does, once autoInit has moved the drone (the climb)."""
 
 from __future__ import annotations
 
@@ -9,20 +9,24 @@ import numpy as np
 
 from _synth_drone import MS, SynthConfig, SynthDrone, feed
 from monoexplore.control import AutoInit, PidController, SlamStatus, StepStatus, Waypoint
-from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, TakeKeyframe
+from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand
 from monoexplore.fusion import FusionConfig, StateEstimator, TrackingQuality
 from monoexplore.messages import CmdVel
 
 
 @dataclass
 class FakeSlam:
-    """PTAM-like initialisation: KF1, then KF2 after >= ``min_baseline_m`` of motion."""
+    """An automatic initialiser, like ours (slam/initializer.py): after a reset it takes the
+    drone's position as its reference, renews it every ``window_s`` (our initialiser's
+    ``init_max_frames``), and has a map once the drone has moved ``min_baseline_m`` from the
+    reference within the window (the climb of autoInit gives that baseline)."""
 
     drone: SynthDrone | None = None
     min_baseline_m: float = 0.2
+    window_s: float = 3.0
     status: SlamStatus = SlamStatus.INITIALISING
     blind: list[tuple[float, float]] = field(default_factory=list)  # forced vision loss
-    _kf1: np.ndarray | None = None
+    _ref: tuple[float, np.ndarray] | None = None
     map_id: int = 0
 
     def quality(self, t_s: float) -> TrackingQuality:
@@ -32,15 +36,18 @@ class FakeSlam:
             return TrackingQuality.LOST
         return TrackingQuality.GOOD
 
-    def keyframe(self) -> None:
+    def observe(self, t_s: float) -> None:
+        """One frame: initialise from the reference once the baseline is there."""
+        if self.status is not SlamStatus.INITIALISING:
+            return
         p = self.drone.x[:3].copy()
-        if self._kf1 is None:
-            self._kf1 = p
-        elif np.linalg.norm(p - self._kf1) >= self.min_baseline_m:
+        if self._ref is None or t_s - self._ref[0] > self.window_s:
+            self._ref = (t_s, p)
+        elif np.linalg.norm(p - self._ref[1]) >= self.min_baseline_m:
             self.status = SlamStatus.TRACKING
 
     def reset(self) -> None:
-        self._kf1, self.status = None, SlamStatus.INITIALISING
+        self._ref, self.status = None, SlamStatus.INITIALISING
         self.map_id += 1
 
 
@@ -64,6 +71,7 @@ class Loop:
         return self.drone.t_ns
 
     def tick(self, cmd: CmdVel) -> None:
+        self.slam.observe(self.now * 1e-9)
         self.drone.send(cmd)
         self.est.on_cmd(cmd, self.now)
         self.events += feed(self.est, self.drone.spin(self.dt_ns))
@@ -76,9 +84,7 @@ class Loop:
             out = step.update(self.now, self.state(), self.slam.status)
             cmd = CmdVel()
             for a in out.actions:
-                if isinstance(a, TakeKeyframe):
-                    self.slam.keyframe()
-                elif isinstance(a, ResetSlam):
+                if isinstance(a, ResetSlam):
                     self.slam.reset()
                 elif isinstance(a, SendCommand):
                     cmd = a.cmd

@@ -19,7 +19,6 @@ from monoexplore.control.autoinit import (
     SendCommand,
     SlamStatus,
     StepStatus,
-    TakeKeyframe,
     Takeoff,
 )
 from monoexplore.control.config import AutoInitConfig
@@ -58,13 +57,13 @@ class Driver:
         assert self.ai.phase is phase, (self.ai.phase, self.phases)
 
 
-def test_happy_path_takes_two_keyframes_then_moves_vertically() -> None:
+def test_happy_path_climbs_waits_for_tracking_then_moves_vertically() -> None:
     d = Driver()
     d.until(Phase.CLIMBING, SlamStatus.INITIALISING)
-    assert d.actions == [Takeoff(), ResetSlam(), TakeKeyframe()]
+    assert d.actions == [Takeoff(), ResetSlam()]  # the initialiser is automatic: no keyframes
     assert d.t >= 4.0 + 1.0  # rise time + first keyframe delay
     d.until(Phase.WAIT_SECOND, SlamStatus.INITIALISING)
-    assert d.z - 1.0 >= 0.6 and d.actions[-1] == TakeKeyframe()  # climbed from 1.0 m
+    assert d.z - 1.0 >= 0.6 and d.actions == [Takeoff(), ResetSlam()]  # climbed from 1.0 m
     d.until(Phase.SCALE_AWAY, SlamStatus.TRACKING)
     d.until(Phase.DONE, SlamStatus.TRACKING)
     assert d.phases == [Phase.RISING, Phase.WAIT_FIRST, Phase.CLIMBING, Phase.SETTLING,
@@ -109,7 +108,7 @@ def test_airborne_start_resets_the_slam_without_a_take_off() -> None:
     d = Driver()
     d.ai = AutoInit(airborne=True)
     d.until(Phase.CLIMBING, SlamStatus.INITIALISING)
-    assert d.actions == [ResetSlam(), TakeKeyframe()]
+    assert d.actions == [ResetSlam()]
     assert d.phases == [Phase.WAIT_FIRST, Phase.CLIMBING]
     assert d.t < 1.5  # no rise time: it is already flying
 
@@ -146,3 +145,22 @@ def test_closed_loop_initialises_and_aligns_the_map() -> None:
     assert FusionEvent.ALIGNED in names
     st = loop.est.current_state(loop.now)
     assert st.tracking_good and abs(st.scale / loop.drone.cfg.slam_scale - 1) < 0.1
+
+
+def test_every_action_autoinit_can_ask_for_is_one_the_mission_carries_out() -> None:
+    """Issue 12: autoInit asked for keyframes (PTAM's space bar) that the mission's loop
+    silently ignored; every action of the union must be executed by the mission's
+    initialising step (and every transition's one-off actions belong to the union)."""
+    import inspect
+    import typing
+
+    from monoexplore.control import autoinit
+    from monoexplore.mission.communication import CommunicationNode
+
+    handled = inspect.getsource(CommunicationNode._initialising)
+    kinds = typing.get_args(autoinit.Action)
+    assert {k.__name__ for k in kinds} == {"Takeoff", "SendCommand", "HoldPosition",
+                                           "ResetSlam"}
+    for k in kinds:
+        assert f"isinstance(a, {k.__name__})" in handled, k
+    assert all(isinstance(a, kinds) for _, once in TRANSITIONS.values() for a in once)

@@ -1,16 +1,23 @@
-"""tum_ardrone's ``autoInit`` as a mission step: take off, hover, first keyframe, climb (about
-``init_climb_m``), hover, second keyframe, retry (alternating up/down) on failure; then one
+"""tum_ardrone's ``autoInit`` as a mission step: take off, hover, climb (about
+``init_climb_m``), hover until the SLAM tracks, retry (alternating up/down) on failure; then one
 vertical move away and back to settle the metric scale (REFERENCES: "flying 1 m up and down
 afterwards gives a good scale estimate").
+
+tum_ardrone asks PTAM for its first keyframe before the climb and its second after it (PTAM's
+space bar). Our SLAM's initialiser is automatic (``slam/initializer.py``: two-view geometry
+on LK tracks from a reference frame it picks and renews itself), so there is no keyframe to
+ask for: the phases keep tum_ardrone's timing -- hover ``first_keyframe_delay_s``, climb,
+settle, wait ``second_keyframe_timeout_s`` for tracking -- and the step asks only for what
+the caller can do (issue 12: an action that the mission ignored was removed, not faked).
 
 (ours) A retry first turns on the spot by ``retry_turn_rad``: the view that failed is often a
 plain wall (issue 11: 0-70 % of a room's walls carry no texture), and trying the same view again
 fails the same way. A pure turn never translates the drone. ``airborne=True`` starts the step in
 the air (re-initialisation after a lost map): no take-off, no rise, a SLAM reset, then the same
-keyframe-climb-keyframe sequence.
+hover-climb-wait sequence.
 
 ``update(now_ns, state, slam) -> StepOutput(status, actions)``; the caller executes the actions
-(take off, send a command, hold a waypoint with the PID, ask the SLAM for a keyframe or a reset).
+(take off, send a command, hold a waypoint with the PID, reset the SLAM).
 Phases move only along :data:`TRANSITIONS`; a retry past ``max_attempts`` fails the step.
 """
 
@@ -57,16 +64,11 @@ class HoldPosition:
 
 
 @dataclass(frozen=True)
-class TakeKeyframe:
-    pass
-
-
-@dataclass(frozen=True)
 class ResetSlam:
     pass
 
 
-Action = Takeoff | SendCommand | HoldPosition | TakeKeyframe | ResetSlam
+Action = Takeoff | SendCommand | HoldPosition | ResetSlam
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,7 @@ class Trigger(enum.Enum):
 
 
 _P, _T = Phase, Trigger
-_KF, _RESET = (TakeKeyframe(),), (ResetSlam(),)
+_RESET = (ResetSlam(),)
 #: (phase, trigger) -> (next phase, one-off actions). A transition to TURNING is a retry.
 TRANSITIONS: Mapping[tuple[Phase, Trigger], tuple[Phase, tuple[Action, ...]]] = MappingProxyType({
     (_P.START, _T.BEGIN): (_P.RISING, (Takeoff(), ResetSlam())),
@@ -109,12 +111,12 @@ TRANSITIONS: Mapping[tuple[Phase, Trigger], tuple[Phase, tuple[Action, ...]]] = 
     (_P.RISING, _T.TIME_UP): (_P.WAIT_FIRST, ()),
     (_P.TURNING, _T.HEADING_REACHED): (_P.WAIT_FIRST, ()),
     (_P.TURNING, _T.TIME_UP): (_P.WAIT_FIRST, ()),
-    (_P.WAIT_FIRST, _T.TIME_UP): (_P.CLIMBING, _KF),
+    (_P.WAIT_FIRST, _T.TIME_UP): (_P.CLIMBING, ()),
     (_P.CLIMBING, _T.HEIGHT_REACHED): (_P.SETTLING, ()),
     (_P.CLIMBING, _T.TIME_UP): (_P.SETTLING, ()),
     (_P.CLIMBING, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),  # an automatic initialiser finished
     (_P.SETTLING, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),
-    (_P.SETTLING, _T.SLAM_INITIALISING): (_P.WAIT_SECOND, _KF),
+    (_P.SETTLING, _T.SLAM_INITIALISING): (_P.WAIT_SECOND, ()),
     (_P.SETTLING, _T.SLAM_NOT_INITIALISING): (_P.TURNING, _RESET),
     (_P.WAIT_SECOND, _T.SLAM_TRACKING): (_P.SCALE_AWAY, ()),
     (_P.WAIT_SECOND, _T.TIME_UP): (_P.TURNING, _RESET),
