@@ -76,21 +76,22 @@ def test_bench_control_flies_the_gains_of_its_config_file(tmp_path, monkeypatch,
     """Issue 12: ``bench control --config FILE`` honours a changed gain (and autoInit and
     SLAM parameters): the benchmark's controller is built from the file."""
     import monoexplore.bench.control as bc
-    from monoexplore.control import StepStatus
 
     seen = {}
 
-    def stop_at_autoinit(run, max_s=90.0, cfg=None):
-        seen["pid"], seen["autoinit"], seen["slam"] = run.pid.gains, cfg, run.slam.config
-        return StepStatus.FAILED  # no flight needed: the wiring is what is tested
+    def stop_before_take_off(mission, *a, **k):
+        seen["pid"], seen["autoinit"] = mission.control.pid.gains, mission.comm.autoinit.cfg
+        seen["slam"], seen["strategy"] = mission.slam.config, mission.config.explore.strategy
+        return {}  # no flight needed: the wiring is what is tested
 
-    monkeypatch.setattr(bc, "autoinit", stop_at_autoinit)
+    monkeypatch.setattr(bc, "_fly_script", stop_before_take_off)
     f = tmp_path / "gains.yaml"
     f.write_text("control:\n  pid:\n    kp_rp: 0.77\n  autoinit:\n    retry_turn_rad: 0.0\n"
                  "slam:\n  fast_threshold: 11\n")
     assert main(["bench", "control", "--config", str(f), "--json", str(tmp_path / "c.json")]) == 0
     assert seen["pid"].kp_rp == 0.77 and seen["autoinit"].retry_turn_rad == 0.0
     assert seen["slam"].fast_threshold == 11
+    assert seen["strategy"].value == "square"  # the mission's loop flies the script's path
     assert main(["bench", "control"]) == 0  # and without a file, the mission defaults
     assert seen["pid"].kp_rp != 0.77
 

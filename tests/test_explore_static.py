@@ -15,6 +15,7 @@ from monoexplore.explore.static_strategies import (
     StaticPlan,
     circle_path,
     double_half_star_path,
+    square_path,
     star_path,
 )
 from monoexplore.messages import Direction, DroneState, Rotation
@@ -87,3 +88,25 @@ def test_static_waypoints_follow_a_rescale() -> None:
     assert (back.x, back.y) == pytest.approx((START.x, START.y))
     assert math.hypot(nxt.x - START.x, nxt.y - START.y) == pytest.approx(0.8)
     assert math.hypot(first.x - START.x, first.y - START.y) == pytest.approx(0.4)
+
+
+def test_square_is_tum_ardrones_square_in_map_axes_heading_kept() -> None:
+    """(issue 12) bench control's path: corners (+1, 0), (+1, +1), (0, +1), start, twice,
+    in the map's axes from the start whatever its heading; the heading never changes."""
+    wps = square_path(START, StaticConfig())
+    corners = [(round(w.x - START.x, 9), round(w.y - START.y, 9)) for w in wps]
+    assert corners == [(1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)] * 2
+    assert all(w.yaw == START.yaw for w in wps)
+    one = square_path(START, StaticConfig(square_m=0.5, square_laps=1))
+    assert [(round(w.x - START.x, 9), round(w.y - START.y, 9)) for w in one] == [
+        (0.5, 0.0), (0.5, 0.5), (0.0, 0.5), (0.0, 0.0)]
+    with pytest.raises(ConfigError, match="square_laps"):
+        StaticConfig(square_laps=0)
+
+
+def test_the_planner_flies_the_square_then_hovers() -> None:
+    p = Planner(ExploreConfig(strategy=StrategyKind.SQUARE))
+    got = [p.decide(START) for _ in range(9)]
+    assert [g.drone_state for g in got[:8]] == [DroneState.SENDING_ACTION] * 8
+    assert (round(got[1].x - START.x, 6), round(got[1].y - START.y, 6)) == (1.0, 1.0)
+    assert got[8].drone_state is DroneState.DRONE_HOVERING  # the path is done

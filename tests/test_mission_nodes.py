@@ -544,3 +544,42 @@ def test_a_hardware_links_events_go_on_the_events_topic():
     got = [(e.name, e.detail) for e in events if e.name == DRONE_LINK]
     assert got == [(DRONE_LINK, {"what": "link_lost", "at_s": 1.0}),
                    (DRONE_LINK, {"what": "link_lost_landing", "at_s": 4.0})]
+
+
+def test_a_camera_stream_that_stops_is_a_loss_that_no_stale_count_ends():
+    """Issue 12 (found by bench control on the mission loop): the GOOD frames counted before
+    the camera stopped ended the recovery at once -- lost, "regained", lost again at every
+    tick while no frame came. Now the loss holds until frames come back and
+    ``regained_frames`` of them track."""
+    params = MissionParams(recovery_timeout_s=60.0)
+    clock, bus, comm, _ = comm_with(params)
+    comm.recovery.remember(0.0, 0.0, 1.0, 0.0)
+    comm.sm.state = MissionState.HOVERING  # as after autoInit
+    comm._airborne_once = True
+    frame = np.zeros((4, 4), np.uint8)
+    states, t = [], 0
+
+    def tick(with_frame: bool) -> None:
+        nonlocal t
+        t += 20 * MS
+        clock.set_ns(t)
+        bus.publish("/drone/navdata", nav(t))
+        if with_frame and (t // (20 * MS)) % 2 == 0:  # 25 Hz, on the camera's rate
+            bus.publish("/drone/image", Image(Header(0, t, "camera"), frame))
+            bus.publish("/slam/status", status(t))
+        states.append(comm.tick(t))
+
+    for _ in range(100):  # 2 s tracking well (the stream's first ticks, before its rate is
+        tick(True)  # measured, are a loss of their own, recovered)
+    assert comm.sm.state is MissionState.HOVERING and comm._good > 10
+    losses, recoveries = comm.tracking_losses, comm.recoveries
+    for _ in range(100):  # 2 s without a frame
+        tick(False)
+    blind = states[100:]
+    assert comm.tracking_losses == losses + 1 and comm.recoveries == recoveries
+    first = blind.index(MissionState.PTAM_TRACKING_RECOVERING)
+    assert set(blind[first:]) == {MissionState.PTAM_TRACKING_RECOVERING}  # no churn
+    for _ in range(40):  # frames again: 10 GOOD in a row end the recovery
+        tick(True)
+    assert comm.sm.state is MissionState.HOVERING and comm.recoveries == recoveries + 1
+    assert comm.tracking_losses == losses + 1

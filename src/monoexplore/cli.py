@@ -156,7 +156,8 @@ def cmd_bench_control(args: argparse.Namespace) -> int:
     from monoexplore.mission.config import load_mission_config
 
     cfg = load_mission_config(args.config)  # a bad file: one line, nothing flown
-    _print_json(bench_control(args.room, args.seed, args.tum_defaults, args.json, cfg))
+    _print_json(bench_control(args.room, args.seed, args.tum_defaults, args.json, cfg,
+                              progress=True))
     return 0
 
 

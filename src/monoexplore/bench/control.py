@@ -1,160 +1,81 @@
-"""``monoexplore bench control``: closed loop with the real SLAM + EKF + PID and no ground truth
-in the loop: autoInit, hold a point for 20 s, tum_ardrone's 1 m x 1 m square at two heights,
-then 3 s of forced vision loss while hovering. Truth is read only to score the run."""
+"""``monoexplore bench control``: the closed-loop figures, flown by the mission itself.
+
+The product's own loop (:class:`~monoexplore.mission.runner.Mission`: SLAM, EKF, PID,
+autoInit, the mission's state machine and task executor) flies a script of operator
+commands and one scripted path, as the station would fly it (issue 12: the benchmark used to
+run SLAM -> EKF -> PID -> autoInit in a harness of its own, which ignored one autoInit action
+and had no mission in it):
+
+1. ``TAKEOFF``: the mission's autoInit; then READY, the mission's own position hold, for
+   ``hold_s`` (20 s) -> ``hold_rmse_m`` (true position against the held point);
+2. ``START`` with the ``square`` strategy: tum_ardrone's 1 m x 1 m square from the start,
+   twice, as the mission's tasks (waypoint steps, target-reached rule) ->
+   ``square_rmse_m`` (true position against the segment being flown) and corners reached;
+3. the mission hovering after the square, ``blind_s`` (3 s) of camera covered (the bench
+   withholds the images at the ``Drone`` interface: the mission sees what a covered lens
+   gives) -> ``deadreckon_drift_m`` (growth of the EKF's position error while blind), and
+   the mission's own answer to it (its tracking-loss chain) in ``events``;
+4. after ``settle_s``: ``scale_error`` (filter scale against the Sim(3) of the SLAM's GOOD
+   camera positions onto the truth), ``ekf_nees_*`` over the flight, then ``LAND``.
+
+Truth is read by this module only, to score (the mission gets the ``Drone`` alone).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import sys
 import time
-from collections import Counter, defaultdict
-from dataclasses import dataclass, field, replace
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from monoexplore.backends import open_backend
-from monoexplore.control import (
-    AutoInit,
-    PidController,
-    SlamStatus,
-    StepStatus,
-    TargetReachedRule,
-    Waypoint,
-)
-from monoexplore.control.autoinit import HoldPosition, ResetSlam, SendCommand, Takeoff
-from monoexplore.control.config import AutoInitConfig, TargetConfig
-from monoexplore.eval.trajectory import umeyama
-from monoexplore.fusion import SlamObservation, StateEstimator
+from monoexplore.explore.config import StrategyKind
 from monoexplore.fusion.config import DelayConfig, MotionModelParams
 from monoexplore.fusion.types import PUBLIC_DIM, S
 from monoexplore.geometry.transforms import rot_z
-from monoexplore.messages import Altimeter, CmdVel, Image, Navdata
+from monoexplore.messages import Event, Image
+from monoexplore.mission.commands import CommandSource, OperatorCommand, OperatorPhase
 from monoexplore.mission.config import MissionConfig
-from monoexplore.slam import Slam, SlamState, TrackingQuality
-
-TICK_NS = 20_000_000
-SUB_NS = 5_000_000
+from monoexplore.mission.evaluation import TruthLog
+from monoexplore.mission.state_machine import MissionState
 
 
+@dataclass(frozen=True)
+class ControlScript:
+    """The benchmark's script (seconds of simulated flight)."""
 
-@dataclass
-class Run:
-    drone: object
-    slam: Slam
-    est: StateEstimator
-    probe: object = None  # the backend's ground truth (evaluation of the figures only)
-    pid: PidController = field(default_factory=PidController)
-    blind: bool = False
-    last: object = None
-    truth: list = field(default_factory=list)  # (t, pos, vel, rpy, yaw_rate, T_world_cam)
-    cam: list = field(default_factory=list)  # (stamp, T_slam_cam, map_id) of GOOD frames
-    timings: dict = field(default_factory=lambda: defaultdict(list))
-    events: list = field(default_factory=list)
-    nees: list = field(default_factory=list)
-    p0: np.ndarray | None = None
-    yaw0: float = 0.0
-
-    @property
-    def now(self) -> int:
-        return self.drone.clock.now_ns()
-
-    def to_map(self, p_world: np.ndarray) -> np.ndarray:
-        return rot_z(-self.yaw0) @ (p_world - self.p0)
-
-    def status(self) -> SlamStatus:
-        r = self.last
-        if r is None or r.state is SlamState.INITIALISING:
-            return SlamStatus.INITIALISING
-        if r.state is SlamState.TRACKING and r.quality is TrackingQuality.GOOD:
-            return SlamStatus.TRACKING
-        return SlamStatus.LOST
-
-    def _timed(self, key: str, f, *a):
-        t0 = time.perf_counter()
-        out = f(*a)
-        self.timings[key].append((time.perf_counter() - t0) * 1e3)
-        return out
-
-    def tick(self, cmd: CmdVel) -> None:
-        self.drone.send(cmd)
-        self.est.on_cmd(cmd, self.now)
-        for _ in range(TICK_NS // SUB_NS):
-            for m in self.drone.spin(SUB_NS):
-                self._message(m)
-            tr = self.probe
-            self.truth.append((self.now, tr.position, tr.velocity, tr.rpy, tr.yaw_rate,
-                               tr.T_world_cam))
-
-    def _message(self, m) -> None:
-        if isinstance(m, Navdata):
-            self.events += self._timed("navdata", self.est.on_navdata, m)
-        elif isinstance(m, Altimeter):
-            self.events += self._timed("altimeter", self.est.on_altimeter, m)
-        elif isinstance(m, Image):
-            t0 = time.perf_counter()
-            r = self.slam.process(m)
-            self.timings["slam"].append((time.perf_counter() - t0) * 1e3)
-            self.last = r
-            q = "lost" if self.blind else r.quality.value
-            obs = SlamObservation.from_track(r.stamp_ns, r.T_world_cam, q, r.map_id)
-            if r.quality is TrackingQuality.GOOD and r.T_world_cam is not None:
-                self.cam.append((r.stamp_ns, r.T_world_cam.copy(), r.map_id))
-            self.events += self._timed("slam_fusion", self.est.on_slam, obs)
-
-    def state(self):
-        st = self._timed("predict", self.est.predicted_state, self.now)
-        if self.p0 is not None and st.mode.value != "uninitialised":
-            self._nees(st)
-        return st
-
-    def _nees(self, st) -> None:
-        _, p, v, rpy, yr, _ = self.truth[-1]
-        x = np.zeros(PUBLIC_DIM)
-        x[0:3] = self.to_map(p)
-        x[3:6] = rot_z(-self.yaw0) @ v
-        x[S.ROLL], x[S.PITCH], x[S.YAW] = rpy[0], rpy[1], rpy[2] - self.yaw0
-        x[S.YAW_RATE] = yr
-        e = st.x - x
-        e[S.YAW] = math.remainder(e[S.YAW], 2 * math.pi)
-        self.nees.append((self.now, float(e @ np.linalg.solve(st.P, e)), st.mode.value))
-
-    def command(self, wp: Waypoint) -> CmdVel:
-        if self.pid.target != wp:
-            self.pid.set_target(wp, self.now)
-        return self.pid.update(self.state(), self.now)
+    init_timeout_s: float = 120.0
+    hold_s: float = 20.0
+    hold_skip_s: float = 2.0  # the hold's first seconds (settling after autoInit) not scored
+    square_timeout_s: float = 180.0
+    pre_blind_s: float = 5.0
+    blind_s: float = 3.0
+    settle_s: float = 3.0
+    land_timeout_s: float = 30.0
 
 
-def autoinit(run: Run, max_s: float = 90.0, cfg: AutoInitConfig | None = None) -> StepStatus:
-    step = AutoInit(cfg)
-    for _ in range(int(max_s * 1e9 / TICK_NS)):
-        out = step.update(run.now, run.state(), run.status())
-        cmd = CmdVel()
-        for a in out.actions:
-            if isinstance(a, Takeoff):
-                run.drone.takeoff()
-            elif isinstance(a, ResetSlam):
-                run.slam.reset()
-            elif isinstance(a, SendCommand):
-                cmd = a.cmd
-            elif isinstance(a, HoldPosition):
-                cmd = run.command(a.target)
-        if out.status is not StepStatus.RUNNING:
-            return out.status
-        run.tick(cmd)
-    return StepStatus.FAILED
+class Blindfold:
+    """The drone as the mission sees it, with the lens coverable: while ``covered`` its
+    images are withheld (everything else passes). Any ``Drone`` (attribute access passes
+    through), so the mission is handed a drone, not the simulator."""
 
+    def __init__(self, drone: Any) -> None:
+        self._drone = drone
+        self.covered = False
 
-def hold(run: Run, wp: Waypoint, seconds: float, rule=None):
-    track = []
-    if rule is not None:
-        rule.reset(wp)
-    for _ in range(int(seconds * 1e9 / TICK_NS)):
-        cmd = run.command(wp)
-        if rule is not None and rule.update(run.est.current_state(run.now), run.now):
-            break
-        run.tick(cmd)
-        track.append((run.now, run.to_map(run.truth[-1][1])))
-    return track
+    def spin(self, duration_ns: int) -> Iterator[object]:
+        for m in self._drone.spin(duration_ns):
+            if not (self.covered and isinstance(m, Image)):
+                yield m
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._drone, name)
 
 
 def seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -163,87 +84,211 @@ def seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
-def true_scale(run: Run) -> float:
-    """Metres per SLAM unit of the final map: Sim(3) of SLAM camera positions onto the truth."""
-    final = run.cam[-1][2]
-    cams = [(t, T) for t, T, mid in run.cam if mid == final]
-    tt = np.array([r[0] for r in run.truth])
-    P_true = np.array([r[5][:3, 3] for r in run.truth])
-    idx = np.clip(np.searchsorted(tt, [t for t, _ in cams]), 0, len(tt) - 1)
-    return umeyama(np.array([T[:3, 3] for _, T in cams]), P_true[idx]).scale
+class _Scorer:
+    """Truth, sampled each tick (the runner's :class:`TruthLog`: the mission's map frame is
+    the take-off point and heading), and the filter's NEES against it: the evaluation's
+    side only."""
+
+    def __init__(self, probe: Any) -> None:
+        self.probe = probe
+        self.log = TruthLog(probe)
+        self.nees: list[tuple[int, float, str]] = []
+
+    def position(self) -> np.ndarray:
+        return np.array(self.log.to_map(self.probe.position))
+
+    def sample(self, now_ns: int, st: Any, state: str) -> None:
+        tr = self.probe
+        flying = st is not None and st.mode.value != "uninitialised"
+        self.log.sample(now_ns, st.position.copy() if flying else None, state)
+        if not flying:
+            return
+        yaw0 = self.log.takeoff_yaw
+        x = np.zeros(PUBLIC_DIM)
+        x[0:3] = self.position()
+        x[3:6] = rot_z(-yaw0) @ np.asarray(tr.velocity, float)
+        rpy = tr.rpy
+        x[S.ROLL], x[S.PITCH], x[S.YAW] = rpy[0], rpy[1], rpy[2] - yaw0
+        x[S.YAW_RATE] = tr.yaw_rate
+        e = st.x - x
+        e[S.YAW] = math.remainder(e[S.YAW], 2 * math.pi)
+        with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
+            self.nees.append((now_ns, float(e @ np.linalg.solve(st.P, e)), st.mode.value))
 
 
 def bench_control(
     room: str = "airlab", seed: int = 1, tum_defaults: bool = False, json_path: str | None = None,
-    config: MissionConfig | None = None,
+    config: MissionConfig | None = None, script: ControlScript | None = None,
+    progress: bool = False,
 ) -> dict:
     """Run the benchmark and return (and, with ``json_path``, write) its figures. ``config``
-    (``--config FILE`` over the mission defaults): its ``slam``, ``fusion``, ``control.pid``
-    and ``control.autoinit`` fly the benchmark, as they fly a mission."""
-    out = _bench_control(room, seed, tum_defaults, config or MissionConfig())
+    (``--config FILE`` over the mission defaults) flies it, as it flies a mission."""
+    out = _bench_control(room, seed, tum_defaults, config or MissionConfig(),
+                         script or ControlScript(), progress)
     if json_path:
         with open(json_path, "w") as f:
             json.dump(out, f, indent=1)
     return out
 
 
-def _bench_control(room: str, seed: int, tum_defaults: bool, cfg: MissionConfig) -> dict:
-    backend = open_backend("sim", room, seed)
-    drone, truth = backend.drone, backend.truth
+def _bench_config(cfg: MissionConfig, tum_defaults: bool) -> MissionConfig:
+    """The mission's config with the script's path: the ``square`` strategy, no time limit
+    (the script lands), and no landing on "nothing to explore" after the square (the script
+    hovers on for the blind seconds)."""
     fusion = cfg.fusion  # by default the constants identified from recorded sim flights
     if tum_defaults:  # tum_ardrone's constants and 100 ms control delay
         fusion = replace(fusion, motion=MotionModelParams(), delay=DelayConfig())
-    run = Run(drone, Slam(drone.camera, cfg.slam), StateEstimator(fusion),
-              pid=PidController(cfg.control.pid), probe=truth)
-    run.p0 = truth.position.copy()
-    run.p0[2] = 0.0
-    run.yaw0 = truth.yaw
+    return replace(cfg, fusion=fusion,
+                   explore=replace(cfg.explore, strategy=StrategyKind.SQUARE),
+                   mission=replace(cfg.mission, max_flight_time_s=None,
+                                   nothing_retries=1_000_000))
+
+
+def _bench_control(room: str, seed: int, tum_defaults: bool, cfg: MissionConfig,
+                   script: ControlScript, progress: bool) -> dict:
+    from monoexplore.backends import open_backend
+    from monoexplore.mission.runner import Mission
+
+    cfg = _bench_config(cfg, tum_defaults)
+    backend = open_backend("sim", room, seed, render_worker=True)
+    drone = Blindfold(backend.drone)
+    truth = backend.truth
+    try:
+        mission = Mission(drone, cfg, auto_start=False, fault_hooks=backend.fault_hooks,
+                          capabilities=backend.capabilities)
+    except BaseException:
+        backend.close()
+        raise
     wall0 = time.perf_counter()
-    status = autoinit(run, cfg=cfg.control.autoinit)
-    out: dict = {"room": room, "seed": seed, "autoinit": status.value}
-    if status is not StepStatus.DONE:
-        return out | {"collisions": truth.collisions}
-    st = run.est.current_state(run.now)
-    home = Waypoint(*st.position, st.yaw)
-    track = hold(run, home, 20.0)
-    err = [np.linalg.norm(p - home.position) for t, p in track[100:]]
-    out["hold_rmse_m"] = float(np.sqrt(np.mean(np.square(err))))
-    rule = TargetReachedRule(TargetConfig(reach_dist_m=0.2, stay_within_m=0.3, stay_time_s=3.0))
-    sq_err, reached, prev = [], 0, home.position
-    for dz in (0.0, 0.5):
-        for dx, dy in ((1, 0), (1, 1), (0, 1), (0, 0)):
-            wp = Waypoint(home.x + dx, home.y + dy, home.z + dz, home.yaw)
-            tr = hold(run, wp, 15.0, rule)
-            reached += rule.reached
-            sq_err += [seg_dist(p, prev, wp.position) for _, p in tr]
-            prev = wp.position
-    out["square_rmse_m"] = float(np.sqrt(np.mean(np.square(sq_err))))
-    out["square_corners_reached"] = f"{reached}/8"
-    hold(run, home, 5.0)
-    st = run.est.current_state(run.now)
-    e0 = st.position - run.to_map(run.truth[-1][1])
-    run.blind = True
-    hold(run, home, 3.0)
-    run.blind = False
-    st = run.est.current_state(run.now)
-    e1 = st.position - run.to_map(run.truth[-1][1])
+    try:
+        return _fly_script(mission, drone, truth, script, room, seed, wall0, progress)
+    finally:
+        if mission.comm.sm.state is not MissionState.LANDED:
+            with contextlib.suppress(Exception):
+                _land(mission, _Scorer(truth), script.land_timeout_s)
+        mission.close()
+        backend.close()
+
+
+def _land(mission: Any, scorer: _Scorer, timeout_s: float) -> bool:
+    if not mission.comm.user_land:
+        mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
+    end = mission.now_ns + int(timeout_s * 1e9)
+    while mission.comm.sm.state is not MissionState.LANDED and mission.now_ns < end:
+        _tick(mission, scorer)
+    return mission.comm.sm.state is MissionState.LANDED
+
+
+def _tick(mission: Any, scorer: _Scorer) -> None:
+    state = mission.tick()
+    scorer.sample(mission.now_ns, mission.fusion.current(mission.now_ns), state.value)
+
+
+def _fly_script(mission: Any, drone: Blindfold, truth: Any, script: ControlScript, room: str,
+                seed: int, wall0: float, progress: bool) -> dict:
+    comm, scorer = mission.comm, _Scorer(truth)
+    events: list[Event] = []
+    states: list[dict] = []
+    mission.bus.subscribe("/events", events.append)
+    mission.bus.subscribe("/mission/state", lambda e: states.append(dict(e.detail)))
+    out: dict = {"room": room, "seed": seed, "loop": "mission",
+                 "strategy": StrategyKind.SQUARE.value}
+
+    def run_for(seconds: float) -> None:
+        end = mission.now_ns + int(seconds * 1e9)
+        while mission.now_ns < end and comm.sm.state is not MissionState.LANDED:
+            _tick(mission, scorer)
+
+    def note(stage: str) -> None:
+        if progress:
+            print(f"bench control {room} seed {seed}: {stage} at "
+                  f"{mission.now_ns * 1e-9:.1f} s (sim)", file=sys.stderr, flush=True)
+
+    # 1. take-off and autoInit, then the mission's hold in READY
+    comm.request(OperatorCommand.TAKEOFF, CommandSource.CLI)
+    end = mission.now_ns + int(script.init_timeout_s * 1e9)
+    while comm.phase is not OperatorPhase.READY and mission.now_ns < end and (
+            comm.sm.state is not MissionState.LANDED):
+        _tick(mission, scorer)
+    ready = comm.phase is OperatorPhase.READY
+    out["autoinit"] = "done" if ready else "failed"
+    out["autoinit_s"] = round(mission.now_ns * 1e-9, 2)
+    note(f"autoInit {out['autoinit']}")
+    if not ready:
+        return _finish(out, mission, scorer, truth, events, states, script, wall0)
+    home = mission.control.pid.target
+    hold_err: list[float] = []
+    t_skip = mission.now_ns + int(script.hold_skip_s * 1e9)
+    end = mission.now_ns + int(script.hold_s * 1e9)
+    while mission.now_ns < end and comm.phase is OperatorPhase.READY:
+        _tick(mission, scorer)
+        if mission.now_ns >= t_skip and home is not None:
+            hold_err.append(float(np.linalg.norm(scorer.position() - home.position)))
+    out["hold_rmse_m"] = float(np.sqrt(np.mean(np.square(hold_err)))) if hold_err else None
+    out["hold_point"] = None if home is None else [round(float(v), 3) for v in home.position]
+
+    # 2. START: the square, as the mission's tasks
+    comm.request(OperatorCommand.START, CommandSource.CLI)
+    n_corners = 4 * mission.config.explore.static.square_laps
+    sq_err: list[float] = []
+    last_goal = None if home is None else home.position.copy()
+    seen_task, seg = None, None
+    end = mission.now_ns + int(script.square_timeout_s * 1e9)
+    while mission.now_ns < end and comm.sm.state is not MissionState.LANDED:
+        _tick(mission, scorer)
+        task = comm.task
+        if task is not None and task is not seen_task:  # a new task: its segment
+            seen_task, g = task, task.goal
+            goal = np.array([g.x, g.y, g.z])
+            seg, last_goal = (goal if last_goal is None else last_goal, goal), goal
+        if comm.sm.state is MissionState.MOVING and seg is not None:
+            sq_err.append(seg_dist(scorer.position(), *seg))
+        if (len(mission.targets) >= n_corners and comm.sm.state is MissionState.HOVERING
+                and task is None):
+            break
+    reached = sum(1 for d in states if d.get("event") == "target_reached")
+    out["square_rmse_m"] = float(np.sqrt(np.mean(np.square(sq_err)))) if sq_err else None
+    out["square_corners_reached"] = f"{min(reached, n_corners)}/{n_corners}"
+    out["square_tasks_sent"] = len(mission.targets)
+    note(f"square: {out['square_corners_reached']} corners")
+
+    # 3. hover, then the lens covered
+    run_for(script.pre_blind_s)
+    st = mission.fusion.current(mission.now_ns)
+    e0 = st.position - scorer.position()
+    drone.covered = True
+    run_for(script.blind_s)
+    drone.covered = False
+    st = mission.fusion.current(mission.now_ns)
+    e1 = st.position - scorer.position()
     out["deadreckon_drift_m"] = float(np.linalg.norm(e1 - e0))
-    hold(run, home, 3.0)
-    st = run.est.current_state(run.now)
-    s_true = true_scale(run)
-    out["scale_error"] = float(abs(st.scale / s_true - 1.0))
-    nees = np.array([n for _, n, mode in run.nees if mode == "visual"])
+    run_for(script.settle_s)
+    return _finish(out, mission, scorer, truth, events, states, script, wall0)
+
+
+def _finish(out: dict, mission: Any, scorer: _Scorer, truth: Any, events: list[Event],
+            states: list[dict], script: ControlScript, wall0: float) -> dict:
+    st = mission.fusion.current(mission.now_ns)
+    s_true = scorer.log.true_scale(mission.slam_cams)
+    out["scale_error"] = (float(abs(st.scale / s_true - 1.0))
+                          if s_true and st.scale is not None else None)
+    nees = np.array([n for _, n, mode in scorer.nees if mode == "visual" and math.isfinite(n)])
     out["ekf_nees_mean"] = float(np.mean(nees)) if len(nees) else None
     out["ekf_nees_median"] = float(np.median(nees)) if len(nees) else None
-    all_filter = [v for k in ("navdata", "altimeter", "slam_fusion") for v in run.timings[k]]
-    out["filter_ms_p50"] = float(np.median(all_filter))
-    for k, v in run.timings.items():
-        out[f"{k}_ms_p50"] = float(np.median(v))
+    out["ate_rmse_m"] = scorer.log.ate()
+    out["mission_states"] = [f"{d.get('from')}>{d.get('to')} ({d.get('event')})"
+                             for d in states]
+    out["events"] = dict(Counter(e.name for e in events))
+    out["landed"] = _land(mission, scorer, script.land_timeout_s)
     out["collisions"] = truth.collisions
-    out["flight_time_s"] = run.now * 1e-9
-    out["wall_time_s"] = time.perf_counter() - wall0
-    out["events"] = dict(Counter(e.name for e in run.events))
-    run.slam.close()
-    drone.close()
+    out["flight_time_s"] = round(mission.comm.flight_time_s(mission.now_ns), 2)
+    out["wall_time_s"] = round(time.perf_counter() - wall0, 2)
+    track = mission.slam_node.track_ms
+    out["slam_track_ms_p50"] = float(np.median(track)) if len(track) else None
+    stages = mission.stage_cpu_ms_per_s()
+    out["stage_cpu_ms_per_s"] = stages
+    out["fusion_cpu_ms_per_s"] = stages.get("fusion")
     return out
 
+
+__all__ = ["Blindfold", "ControlScript", "bench_control"]

@@ -22,6 +22,10 @@ class StrategyKind(enum.StrEnum):
     STAR = "star"  # Fig. 5.7 (b)
     DOUBLE_HALF_STAR = "double_half_star"  # Fig. 5.7 (c)
     NEAREST_FRONTIER = "nearest_frontier"  # Yamauchi 1997 baseline
+    # (issue 12) tum_ardrone's 1 m x 1 m square from the start, in the map's axes, heading
+    # kept: not an exploration strategy but the scripted path ``bench control`` flies on the
+    # mission's own loop
+    SQUARE = "square"
 
 
 class FreeSpaceMode(enum.StrEnum):
@@ -241,10 +245,16 @@ class StaticConfig:
 
     step_m: float = 0.5  # thesis: "a given step, configurable before launch" (value ours)
     turn_deg: float = 45.0
+    square_m: float = 1.0  # ``square``: tum_ardrone's 1 m x 1 m square ...
+    square_laps: int = 2  # ... flown this many times
 
     def __post_init__(self) -> None:
         _positive("static.step_m", self.step_m)
         _positive("static.turn_deg", self.turn_deg)
+        _positive("static.square_m", self.square_m)
+        if not (isinstance(self.square_laps, int) and self.square_laps >= 1):
+            raise ConfigError(f"static.square_laps must be an integer >= 1, got "
+                              f"{self.square_laps!r}")
 
 
 @dataclass(frozen=True, slots=True)

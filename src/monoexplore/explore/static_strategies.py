@@ -3,7 +3,8 @@
 Each is a fixed list of waypoints anchored at the start pose: ``circle`` (turn, then step along
 the new heading: a regular polygon back to the start), ``star`` (couples of forward step after
 a -45 deg turn and backward step to the start) and ``double_half_star`` (a star's left half,
-then its right half).
+then its right half). ``square`` is not the thesis's: tum_ardrone's 1 m square, the path
+``bench control`` flies through the mission.
 """
 
 from __future__ import annotations
@@ -72,8 +73,21 @@ def double_half_star_path(start: DronePose, cfg: StaticConfig) -> list[Waypoint]
     return out
 
 
+def square_path(start: DronePose, cfg: StaticConfig) -> list[Waypoint]:
+    """(issue 12) tum_ardrone's square for ``bench control``: corners (+s, 0), (+s, +s),
+    (0, +s) and the start again, in the map's axes from the start, ``square_laps`` times;
+    the heading stays the start's (a pure translation between corners)."""
+    s, out = cfg.square_m, []
+    for _ in range(cfg.square_laps):
+        for dx, dy in ((s, 0.0), (s, s), (0.0, s), (0.0, 0.0)):
+            out.append(Waypoint(start.x + dx, start.y + dy, start.yaw, Direction.SHIFT,
+                                Rotation.CLOCKWISE))
+    return out
+
+
 _PATHS = {
     StrategyKind.CIRCLE: circle_path,
+    StrategyKind.SQUARE: square_path,
     StrategyKind.STAR: star_path,
     StrategyKind.DOUBLE_HALF_STAR: double_half_star_path,
 }

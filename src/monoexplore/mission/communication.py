@@ -352,6 +352,12 @@ class CommunicationNode:
             self._auto_sent = True
             self.request(OperatorCommand.TAKEOFF, CommandSource.AUTO)
             self.request(OperatorCommand.START, CommandSource.AUTO)
+        if self._airborne_once and not self.image_live.check().ok:
+            # (issue 12) no frames is no tracking: the GOOD frames in a row counted before a
+            # camera stream stopped must not end the recovery of the loss it caused (they
+            # did, at once: lost -> "regained" -> lost at every tick while the lens was
+            # covered -- found by bench control flown on the mission loop)
+            self._good = 0
         self._count_unscaled(now_ns)
         self._safety(now_ns)
         self._check_consistency(now_ns)
