@@ -177,3 +177,26 @@ def test_bench_planner_plans_with_the_explore_part_of_its_config_file(tmp_path, 
     f.write_text("explore:\n  grid:\n    nope: 1\n")
     assert main(["bench", "planner", "--config", str(f)]) == 2
     assert "explore.grid.nope" in capsys.readouterr().err
+
+
+def test_bench_controls_blindfold_withholds_only_images_while_covered() -> None:
+    """bench control covers the lens at the Drone interface: while covered no Image reaches
+    the mission, every other message does; uncovered, everything passes again."""
+    from monoexplore.bench.control import Blindfold
+    from monoexplore.messages import Header, Image, Navdata
+
+    class _Drone:
+        name = "fake"
+
+        def spin(self, duration_ns):
+            h = Header(0, duration_ns, "x")
+            yield Navdata(h, 0, 0, 0, 0, 0, 0, 1.0, 90.0, 0)
+            yield Image(h, b"")
+
+    d = Blindfold(_Drone())
+    assert [type(m).__name__ for m in d.spin(1)] == ["Navdata", "Image"]
+    d.covered = True
+    assert [type(m).__name__ for m in d.spin(2)] == ["Navdata"]
+    d.covered = False
+    assert [type(m).__name__ for m in d.spin(3)] == ["Navdata", "Image"]
+    assert d.name == "fake"  # the rest of the drone passes through
