@@ -3,6 +3,8 @@ exploration node's Strategy exchange, and the communication node's landing rules
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -583,3 +585,56 @@ def test_a_camera_stream_that_stops_is_a_loss_that_no_stale_count_ends():
         tick(True)
     assert comm.sm.state is MissionState.HOVERING and comm.recoveries == recoveries + 1
     assert comm.tracking_losses == losses + 1
+
+
+def _nav_v(t_ns: int, vx: float, vy: float = 0.0, vz: float = 0.0) -> Navdata:
+    return Navdata(Header(0, t_ns, "base_link"), 0, 0, 0, vx, vy, vz, 1.0, 90.0,
+                   FlightState.FLYING)
+
+
+def test_the_navdata_spike_guard_replaces_spikes_and_believes_a_step_that_holds():
+    """Issue 14 (12 slow wall contacts under navdata_spikes, gen-1002 on 57c1e7e): a
+    velocity jump of more than 1 m/s between two packets is a spike -- the last accepted
+    velocity stands in -- unless it holds for ``hold`` packets (a real change)."""
+    from monoexplore.mission.nodes import NavdataSpikeGuard
+
+    g = NavdataSpikeGuard(1.0, 5)
+    seq = [0.3, 0.31, 2.31, 0.32, 0.33, 2.33, 2.33, 0.34]  # two spikes, one two packets long
+    out = [g(_nav_v(i, v)).vx_mps for i, v in enumerate(seq)]
+    assert out == [0.3, 0.31, 0.31, 0.32, 0.33, 0.33, 0.33, 0.34] and g.rejected == 3
+    step = [g(_nav_v(10 + i, 1.8)).vx_mps for i in range(6)]  # a bump: 0.34 -> 1.8 stays
+    assert step == [0.34, 0.34, 0.34, 0.34, 1.8, 1.8]
+    assert g(_nav_v(20, 1.8, vz=1.5)).vz_mps == 0.0  # vz is guarded the same way
+    m = g(_nav_v(21, 1.8, vy=2.5))
+    assert (m.vx_mps, m.vy_mps) == (1.8, 0.0) and m.altitude_m == 1.0  # the rest as it came
+    nan = g(_nav_v(22, float("nan")))
+    assert math.isnan(nan.vx_mps)  # passes: the filter refuses it by name
+    off = NavdataSpikeGuard(0.0, 5)
+    assert off(_nav_v(0, 0.0)).vx_mps == 0.0 and off(_nav_v(1, 5.0)).vx_mps == 5.0
+
+
+def test_the_drone_node_publishes_guarded_navdata_and_says_how_much_it_corrected():
+    from monoexplore.mission.nodes import NavdataSpikeGuard
+
+    class _Drone:
+        def __init__(self) -> None:
+            self.t = 0
+
+        def spin(self, duration_ns):
+            for _ in range(4):
+                self.t += 5 * MS
+                yield _nav_v(self.t, 2.5 if self.t == 10 * MS else 0.2)
+
+        def send(self, cmd) -> None:
+            pass
+
+    clock = SimClock()
+    bus = Bus(clock, mission_registry())
+    node = DroneNode(bus, _Drone(), spike_guard=NavdataSpikeGuard(1.0, 5))
+    seen, told = [], []
+    bus.subscribe("/drone/navdata", lambda n: seen.append(n.vx_mps))
+    bus.subscribe("/events", lambda e: told.append(e.detail) if e.name == "navdata_corrected"
+                  else None)
+    clock.set_ns(20 * MS)
+    node.step(20 * MS)
+    assert seen == [0.2, 0.2, 0.2, 0.2] and told == [{"corrected": 1, "total": 1}]

@@ -158,6 +158,15 @@ class MissionParams:
     # 1.2 m/s^2 gust pushed airlab to 0.92 m/s and 1.1 m off its path. None: off
     brake_speed_mps: float | None = 0.7
     brake_release_mps: float = 0.25
+    # (ours, issue 14) a navdata velocity that jumps by more than this from the last one
+    # accepted is a spike (a drone's velocity cannot change by 1 m/s between two packets:
+    # 200 m/s2 at 200 Hz): the last accepted velocity stands in for it, and a new level is
+    # believed once it has held for navdata_spike_hold packets in a row. 0 = off. Under the
+    # catalogue's spikes (5 % of packets, +2 m/s) the speed brake fired 60 times in 10 s and
+    # the odometry and the new map's scale took them in: 12 slow wall contacts (gen-1002,
+    # fault matrix on 57c1e7e)
+    navdata_spike_mps: float = 1.0
+    navdata_spike_hold: int = 5
     # (ours, issue 11) tasks fly at this height (None: wherever autoInit ended, 1.1-1.5 m);
     # raycast.clear_max_height_m (0.9 m) proves cells navigable for this height
     cruise_height_m: float | None = 1.1
@@ -246,7 +255,10 @@ class MissionParams:
             _check_positive("cruise_height_m", self.cruise_height_m)
         if not 0 < self.coverage_sample_s <= 10.0:
             raise ConfigError("mission.coverage_sample_s must be in (0, 10] (DESIGN §4)")
-        for name in ("lost_frames", "regained_frames", "nothing_retries"):
+        if not (math.isfinite(self.navdata_spike_mps) and self.navdata_spike_mps >= 0):
+            raise ConfigError("mission.navdata_spike_mps must be >= 0 (0 = off), got "
+                              f"{self.navdata_spike_mps}")
+        for name in ("lost_frames", "regained_frames", "nothing_retries", "navdata_spike_hold"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"mission.{name} must be >= 1")
         if self.max_reinits < 0:

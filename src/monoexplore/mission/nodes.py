@@ -75,6 +75,7 @@ SPEED_BRAKE = "speed_brake"  # (issue 14) faster than brake_speed_mps: the firmw
 # (issue 14) the disturbance observer's estimate crossed its engage / release threshold
 DISTURBANCE_ENGAGED = "disturbance_engaged"
 DISTURBANCE_RELEASED = "disturbance_released"
+NAVDATA_CORRECTED = "navdata_corrected"  # (issue 14) velocities replaced by the spike guard
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
 
@@ -82,11 +83,44 @@ def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -
     return Event(Header(0, bus.clock.now_ns(), frame), name, dict(detail or {}))
 
 
+class NavdataSpikeGuard:
+    """(ours, issue 14) Velocity spikes out of navdata, at the mission's edge: a packet whose
+    (vx, vy) or vz jumps by more than ``max_jump_mps`` from the last accepted one carries the
+    last accepted velocities instead (the rest of it -- attitude, altitude, state, battery --
+    as it came); ``hold`` such packets in a row are a real change (a bump), believed from
+    then on. A non-finite packet passes (the filter refuses it by name). ``max_jump_mps`` 0
+    turns it off."""
+
+    def __init__(self, max_jump_mps: float, hold: int) -> None:
+        self.max_jump_mps, self.hold = max_jump_mps, hold
+        self._last: tuple[float, float, float] | None = None
+        self._run = 0
+        self.rejected = 0
+
+    def __call__(self, m: Navdata) -> Navdata:
+        v = (m.vx_mps, m.vy_mps, m.vz_mps)
+        if self.max_jump_mps <= 0 or not all(map(math.isfinite, v)):
+            return m
+        last = self._last
+        if last is not None and self._run + 1 < self.hold and (
+                math.hypot(v[0] - last[0], v[1] - last[1]) > self.max_jump_mps
+                or abs(v[2] - last[2]) > self.max_jump_mps):
+            self._run += 1
+            self.rejected += 1
+            return dataclasses.replace(m, vx_mps=last[0], vy_mps=last[1], vz_mps=last[2])
+        self._last, self._run = v, 0
+        return m
+
+
 class DroneNode:
-    """The drone (simulator or hardware) on the bus, with optional fault injection."""
+    """The drone (simulator or hardware) on the bus, with optional fault injection and the
+    navdata spike guard."""
 
     def __init__(self, bus: Bus, drone: Drone, faults: FaultConfig | None = None,
-                 fault_hooks: object | None = None) -> None:
+                 fault_hooks: object | None = None,
+                 spike_guard: NavdataSpikeGuard | None = None) -> None:
+        self.spike_guard = spike_guard or NavdataSpikeGuard(0.0, 1)
+        self._spikes_told, self._spikes_told_ns = 0, -(10**18)
         self.faults = faults or FaultConfig()
         # (issue 14) scheduled faults on the messages and commands (the camera blackout
         # among them): the nodes see a bad day; ``fault_hooks`` (the simulator's) let a
@@ -127,7 +161,10 @@ class DroneNode:
     def step(self, duration_ns: int) -> None:
         self._inject_reset()
         for m in self.drone.spin(duration_ns):
+            if isinstance(m, Navdata):
+                m = self.spike_guard(m)
             self.bus.publish(_TOPIC[type(m)], m)
+        self._tell_spikes()
         if callable(self._link_events):
             for t_ns, what in self._link_events():
                 self.bus.publish("/events", event(self.bus, DRONE_LINK, {
@@ -136,6 +173,15 @@ class DroneNode:
             for tr in self.injector.transitions():
                 self.bus.publish("/events", Event(Header(0, tr.stamp_ns, "base_link"), FAULT, {
                     **tr.spec.describe(), "started": tr.started}))
+
+
+    def _tell_spikes(self) -> None:
+        """At most one ``navdata_corrected`` event a second: how many packets were corrected."""
+        g, now = self.spike_guard, self.bus.clock.now_ns()
+        if g.rejected > self._spikes_told and now - self._spikes_told_ns >= 1_000_000_000:
+            self.bus.publish("/events", event(self.bus, NAVDATA_CORRECTED, {
+                "corrected": g.rejected - self._spikes_told, "total": g.rejected}))
+            self._spikes_told, self._spikes_told_ns = g.rejected, now
 
 
 def pose_from_T(T: np.ndarray, header: Header) -> PoseStamped:

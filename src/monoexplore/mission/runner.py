@@ -59,6 +59,7 @@ from monoexplore.mission.nodes import (
     ExplorationNode,
     FloorViewNode,
     FusionNode,
+    NavdataSpikeGuard,
     SlamNode,
 )
 from monoexplore.mission.state_machine import LandingReason, MissionState
@@ -84,7 +85,8 @@ class Mission:
         self.bus.use_profile(self.profile)
         self._profiling = False
         self.slam = Slam(drone.camera, config.slam, inline_mapper=config.inline_mapper)
-        self.drone_node = DroneNode(self.bus, drone, config.faults, fault_hooks)
+        self.drone_node = DroneNode(self.bus, drone, config.faults, fault_hooks,
+                                    NavdataSpikeGuard(m.navdata_spike_mps, m.navdata_spike_hold))
         self.blank_view = BlankViewNode(self.bus, config.blank_view)
         # (issue 15) on a wall clock (a hardware backend) the loop never waits for the
         # mapper: the wait is the lockstep simulator's, whose clock stops while it waits; on
