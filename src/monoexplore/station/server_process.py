@@ -33,6 +33,7 @@ import multiprocessing as mp
 import os
 import signal
 import threading
+from collections.abc import Iterator
 from typing import Any
 
 from monoexplore.errors import MonoexploreError
@@ -57,6 +58,15 @@ class _Pipe:
                 return True
             except (OSError, EOFError, ValueError):  # the other side is gone
                 return False
+
+
+def _messages(conn: Any) -> Iterator[tuple]:
+    """What arrives on a pipe end, until the other side closes it."""
+    while True:
+        try:
+            yield conn.recv()
+        except (EOFError, OSError):
+            return
 
 
 class _Answers:
@@ -144,11 +154,7 @@ def child_main(conn: Any, token: str, config: StationConfig, mode: str) -> None:
     done = asyncio.Event()
 
     def reader() -> None:
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                break
+        for msg in _messages(conn):
             kind = msg[0]
             if kind == "put":
                 hub.put(msg[1], msg[2])
@@ -238,12 +244,7 @@ class ServerProcess:
         return self.port
 
     def _read(self) -> None:
-        conn = self.pipe.conn  # type: ignore[union-attr]
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                break
+        for msg in _messages(self.pipe.conn):  # type: ignore[union-attr]
             kind = msg[0]
             try:
                 if kind == "submit":
