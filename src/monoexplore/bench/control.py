@@ -29,12 +29,13 @@ import math
 import sys
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from monoexplore.eval.metrics import scale_error
 from monoexplore.explore.config import StrategyKind
 from monoexplore.fusion.config import DelayConfig, MotionModelParams
 from monoexplore.fusion.types import PUBLIC_DIM, S
@@ -161,43 +162,47 @@ def _bench_control(room: str, seed: int, tum_defaults: bool, cfg: MissionConfig,
         raise
     wall0 = time.perf_counter()
     try:
-        return _fly_script(mission, drone, truth, script, room, seed, wall0, progress)
+        return _fly_script(mission, drone, _Scorer(truth), script, room, seed, wall0, progress)
     finally:
         if mission.comm.sm.state is not MissionState.LANDED:
             with contextlib.suppress(Exception):
-                _land(mission, _Scorer(truth), script.land_timeout_s)
+                _land(mission, None, script.land_timeout_s)
         mission.close()
         backend.close()
 
 
-def _land(mission: Any, scorer: _Scorer, timeout_s: float) -> bool:
+def _run_until(mission: Any, scorer: _Scorer | None, seconds: float,
+               done: Callable[[], bool] = lambda: False) -> None:
+    """Tick the mission (truth sampled) for ``seconds`` of simulated time, until ``done()``
+    or until it has landed."""
+    end = mission.now_ns + int(seconds * 1e9)
+    while (mission.now_ns < end and mission.comm.sm.state is not MissionState.LANDED
+           and not done()):
+        _tick(mission, scorer)
+
+
+def _land(mission: Any, scorer: _Scorer | None, timeout_s: float) -> bool:
     if not mission.comm.user_land:
         mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
-    end = mission.now_ns + int(timeout_s * 1e9)
-    while mission.comm.sm.state is not MissionState.LANDED and mission.now_ns < end:
-        _tick(mission, scorer)
+    _run_until(mission, scorer, timeout_s)
     return mission.comm.sm.state is MissionState.LANDED
 
 
-def _tick(mission: Any, scorer: _Scorer) -> None:
+def _tick(mission: Any, scorer: _Scorer | None) -> None:
     state = mission.tick()
-    scorer.sample(mission.now_ns, mission.fusion.current(mission.now_ns), state.value)
+    if scorer is not None:
+        scorer.sample(mission.now_ns, mission.fusion.current(mission.now_ns), state.value)
 
 
-def _fly_script(mission: Any, drone: Blindfold, truth: Any, script: ControlScript, room: str,
-                seed: int, wall0: float, progress: bool) -> dict:
-    comm, scorer = mission.comm, _Scorer(truth)
+def _fly_script(mission: Any, drone: Blindfold, scorer: _Scorer, script: ControlScript,
+                room: str, seed: int, wall0: float, progress: bool) -> dict:
+    comm = mission.comm
     events: list[Event] = []
     states: list[dict] = []
     mission.bus.subscribe("/events", events.append)
     mission.bus.subscribe("/mission/state", lambda e: states.append(dict(e.detail)))
     out: dict = {"room": room, "seed": seed, "loop": "mission",
                  "strategy": StrategyKind.SQUARE.value}
-
-    def run_for(seconds: float) -> None:
-        end = mission.now_ns + int(seconds * 1e9)
-        while mission.now_ns < end and comm.sm.state is not MissionState.LANDED:
-            _tick(mission, scorer)
 
     def note(stage: str) -> None:
         if progress:
@@ -206,16 +211,14 @@ def _fly_script(mission: Any, drone: Blindfold, truth: Any, script: ControlScrip
 
     # 1. take-off and autoInit, then the mission's hold in READY
     comm.request(OperatorCommand.TAKEOFF, CommandSource.CLI)
-    end = mission.now_ns + int(script.init_timeout_s * 1e9)
-    while comm.phase is not OperatorPhase.READY and mission.now_ns < end and (
-            comm.sm.state is not MissionState.LANDED):
-        _tick(mission, scorer)
+    _run_until(mission, scorer, script.init_timeout_s,
+               lambda: comm.phase is OperatorPhase.READY)
     ready = comm.phase is OperatorPhase.READY
     out["autoinit"] = "done" if ready else "failed"
     out["autoinit_s"] = round(mission.now_ns * 1e-9, 2)
     note(f"autoInit {out['autoinit']}")
     if not ready:
-        return _finish(out, mission, scorer, truth, events, states, script, wall0)
+        return _finish(out, mission, scorer, events, states, script, wall0)
     home = mission.control.pid.target
     hold_err: list[float] = []
     t_skip = mission.now_ns + int(script.hold_skip_s * 1e9)
@@ -253,25 +256,24 @@ def _fly_script(mission: Any, drone: Blindfold, truth: Any, script: ControlScrip
     note(f"square: {out['square_corners_reached']} corners")
 
     # 3. hover, then the lens covered
-    run_for(script.pre_blind_s)
+    _run_until(mission, scorer, script.pre_blind_s)
     st = mission.fusion.current(mission.now_ns)
     e0 = st.position - scorer.position()
     drone.covered = True
-    run_for(script.blind_s)
+    _run_until(mission, scorer, script.blind_s)
     drone.covered = False
     st = mission.fusion.current(mission.now_ns)
     e1 = st.position - scorer.position()
     out["deadreckon_drift_m"] = float(np.linalg.norm(e1 - e0))
-    run_for(script.settle_s)
-    return _finish(out, mission, scorer, truth, events, states, script, wall0)
+    _run_until(mission, scorer, script.settle_s)
+    return _finish(out, mission, scorer, events, states, script, wall0)
 
 
-def _finish(out: dict, mission: Any, scorer: _Scorer, truth: Any, events: list[Event],
+def _finish(out: dict, mission: Any, scorer: _Scorer, events: list[Event],
             states: list[dict], script: ControlScript, wall0: float) -> dict:
     st = mission.fusion.current(mission.now_ns)
     s_true = scorer.log.true_scale(mission.slam_cams)
-    out["scale_error"] = (float(abs(st.scale / s_true - 1.0))
-                          if s_true and st.scale is not None else None)
+    out["scale_error"] = scale_error(st.scale, s_true) if s_true else None
     nees = np.array([n for _, n, mode in scorer.nees if mode == "visual" and math.isfinite(n)])
     out["ekf_nees_mean"] = float(np.mean(nees)) if len(nees) else None
     out["ekf_nees_median"] = float(np.median(nees)) if len(nees) else None
@@ -280,7 +282,7 @@ def _finish(out: dict, mission: Any, scorer: _Scorer, truth: Any, events: list[E
                              for d in states]
     out["events"] = dict(Counter(e.name for e in events))
     out["landed"] = _land(mission, scorer, script.land_timeout_s)
-    out["collisions"] = truth.collisions
+    out["collisions"] = scorer.probe.collisions
     out["flight_time_s"] = round(mission.comm.flight_time_s(mission.now_ns), 2)
     out["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     track = mission.slam_node.track_ms

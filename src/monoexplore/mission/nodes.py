@@ -174,7 +174,6 @@ class DroneNode:
                 self.bus.publish("/events", Event(Header(0, tr.stamp_ns, "base_link"), FAULT, {
                     **tr.spec.describe(), "started": tr.started}))
 
-
     def _tell_spikes(self) -> None:
         """At most one ``navdata_corrected`` event a second: how many packets were corrected."""
         g, now = self.spike_guard, self.bus.clock.now_ns()

@@ -94,6 +94,16 @@ class _Answers:
         with self._lock:
             self._waiting.pop(rid, None)
 
+    def ask(self, pipe: _Pipe, kind: str, args: tuple, timeout_s: float,
+            default: object = None) -> object:
+        """Send ``(kind, rid, *args)`` and wait for its answer; ``default`` if the message
+        cannot go, or no answer comes within ``timeout_s``."""
+        rid, ev, box = self.open()
+        if not pipe.send((kind, rid, *args)) or not ev.wait(timeout_s) or not box:
+            self.close(rid)
+            return default
+        return box[0]
+
     def fail_all(self) -> None:
         with self._lock:
             items, self._waiting = list(self._waiting.values()), {}
@@ -111,11 +121,8 @@ class _RemoteSession:
         if not req.authorised:  # refused anyway: logged by the mission, no answer needed
             self.pipe.send(("submit", None, req))
             return None
-        rid, ev, box = self.answers.open()
-        if not self.pipe.send(("submit", rid, req)) or not ev.wait(self.timeout_s) or not box:
-            self.answers.close(rid)
-            return NO_ANSWER
-        return box[0]
+        return self.answers.ask(self.pipe, "submit", (req,), self.timeout_s,  # type: ignore[return-value]
+                                NO_ANSWER)
 
     def seek(self, t_s: float) -> None:
         self.pipe.send(("seek", float(t_s)))
@@ -272,11 +279,7 @@ class ServerProcess:
         """The server's connections and buffers (None if it does not answer)."""
         if self.pipe is None or not self.alive:
             return None
-        rid, ev, box = self._stats.open()
-        if not self.pipe.send(("stats", rid)) or not ev.wait(timeout_s) or not box:
-            self._stats.close(rid)
-            return None
-        return box[0]  # type: ignore[no-any-return]
+        return self._stats.ask(self.pipe, "stats", (), timeout_s)  # type: ignore[return-value]
 
     def stop(self, timeout_s: float = 8.0) -> None:
         if self.process is None:
