@@ -22,6 +22,8 @@ from monoexplore.bus import (
     RecorderConfig,
     RecordingError,
     TopicError,
+    TopicSpec,
+    default_registry,
     read_recording,
     repair_recording,
     replay,
@@ -44,7 +46,10 @@ from monoexplore.messages import (
     PointCloud,
     PoseStamped,
     Rotation,
+    SlamReport,
+    SlamState,
     Strategy,
+    TrackingQuality,
 )
 from test_mcap_schemas import assert_same
 
@@ -332,3 +337,24 @@ def test_recording_before_start_is_an_error(tmp_path: FsPath) -> None:
     rec = McapRecorder(tmp_path / "x.mcap", Bus(SimClock()))
     with pytest.raises(RecordingError, match="not started"):
         rec.record("/cmd_vel", CmdVel(), 0)
+
+
+def test_a_recording_from_before_the_typed_slam_status_reads_as_the_type(
+        tmp_path: FsPath) -> None:
+    """Issue 12: ``/slam/status`` was an ``Event`` named ``slam_track`` with a detail dict;
+    such a recording reads back as :class:`SlamReport` (replay, the station and the tuning
+    scripts all see one type)."""
+    clock = SimClock()
+    legacy = TopicSpec("/slam/status", Event, 30.0, True, 0.5)
+    bus = Bus(clock, default_registry().extended(legacy))
+    path = tmp_path / "old.mcap"
+    h = Header(4, 33 * MS, "slam")
+    with McapRecorder(path, bus, PNG):
+        clock.set_ns(40 * MS)
+        bus.publish("/slam/status", Event(h, "slam_track", {
+            "quality": "good", "state": "tracking", "map_id": 3, "tracked": 120,
+            "has_pose": True, "events": ["relocalised"]}))
+    (got,) = list(read_recording(path, ["/slam/status"]))
+    assert got.msg == SlamReport(h, SlamState.TRACKING, TrackingQuality.GOOD, 3, 120, True,
+                                 ("relocalised",))
+    assert got.msg.good

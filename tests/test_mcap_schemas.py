@@ -41,7 +41,10 @@ from monoexplore.messages import (
     PointCloud,
     PoseStamped,
     Rotation,
+    SlamReport,
+    SlamState,
     Strategy,
+    TrackingQuality,
 )
 
 H = Header(17, 12_345_678_901, "map")
@@ -100,6 +103,9 @@ EXACT = [
     Strategy(H, DroneState.SENDING_ACTION, 1.5, -0.25, 1.0, 0.5, 0.98, Direction.SHIFT, -45,
              Rotation.ANTICLOCKWISE),
     Event(H, "tracking_lost", {"quality": "lost", "n": 3, "xy": [1.5, -2.0], "none": None}),
+    SlamReport(H, SlamState.TRACKING, TrackingQuality.POOR, 2, 57, True,
+               ("keyframe_added", "relocalised")),
+    SlamReport(H, SlamState.INITIALISING, TrackingQuality.LOST, 0, 0, False),
     Altimeter(H, 1.5),
     Altimeter(H, float("nan")),  # no echo
     Image(H, np.tile(np.arange(64, dtype=np.uint8), (48, 1))),  # mono, PNG: exact
@@ -258,8 +264,8 @@ class _RosbagsView:
         v = getattr(self._obj, name)
         if isinstance(v, np.ndarray):
             return v.tobytes() if v.dtype == np.uint8 else v.tolist()
-        if isinstance(v, list):
-            return [_RosbagsView(x) for x in v]
+        if isinstance(v, list):  # string[] stays strings; message arrays get the view
+            return [x if isinstance(x, str) else _RosbagsView(x) for x in v]
         if hasattr(v, "__dataclass_fields__") or hasattr(v, "__msgtype__"):
             return _RosbagsView(v)
         return v

@@ -12,7 +12,7 @@ from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController, Waypoint
 from monoexplore.explore import Planner
-from monoexplore.fusion.types import EstimatorMode, FilterState, TrackingQuality
+from monoexplore.fusion.types import EstimatorMode, FilterState
 from monoexplore.messages import (
     CmdVel,
     Direction,
@@ -25,7 +25,10 @@ from monoexplore.messages import (
     PointCloud,
     PoseStamped,
     Rotation,
+    SlamReport,
+    SlamState,
     Strategy,
+    TrackingQuality,
 )
 from monoexplore.mission.config import FaultConfig, MissionConfig, MissionParams
 from monoexplore.mission.nodes import (
@@ -129,10 +132,9 @@ def request(state: DroneState, x=0.0, y=0.0) -> Strategy:
                     Rotation.CLOCKWISE)
 
 
-def status(t_ns) -> Event:
-    return Event(Header(1, t_ns, "slam"), "slam_track",
-                 {"quality": "good", "state": "tracking", "map_id": 0, "tracked": 100,
-                  "has_pose": True, "events": []})
+def status(t_ns) -> SlamReport:
+    return SlamReport(Header(1, t_ns, "slam"), SlamState.TRACKING, TrackingQuality.GOOD, 0, 100,
+                      True)
 
 
 def floor_cloud(half=2.8, n=29) -> np.ndarray:

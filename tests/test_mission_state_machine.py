@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from monoexplore.control.config import TargetConfig
+from monoexplore.errors import MonoexploreError
 from monoexplore.fusion.types import EstimatorMode, FilterState, TrackingQuality
-from monoexplore.messages import Direction, DroneState, Header, Rotation, Strategy
+from monoexplore.messages import Direction, DroneState, Event, Header, Rotation, Strategy
 from monoexplore.mission.emergency import Recovery, RecoveryConfig, RecoveryPhase, nearest_first
 from monoexplore.mission.state_machine import (
     TRANSITIONS,
@@ -18,6 +19,7 @@ from monoexplore.mission.state_machine import (
     MissionEvent,
     MissionState,
     MissionStateMachine,
+    MissionTransition,
     next_state,
 )
 from monoexplore.mission.tasks import (
@@ -221,3 +223,23 @@ def test_recovery_with_nothing_remembered_holds_where_it_was_lost_and_waits() ->
     for k in range(1, 100):
         r.step(sec(10 + 0.1 * k), here, 0.7, False)
     assert r.phase is RecoveryPhase.FAILED  # waited there, nothing came back
+
+
+def test_a_mission_transition_travels_as_an_event_and_comes_back_typed():
+    """Issue 12: /mission/state is typed at both ends; the wire keeps the Event schema (the
+    recordings' readers see the same detail keys as before)."""
+    h = Header(0, 5_000_000_000, "map")
+    t = MissionTransition(MissionState.HOVERING, MissionState.LANDING, MissionEvent.BATTERY_LOW,
+                          "battery_reserve", {"battery_pct": 19.5})
+    e = t.to_event(h)
+    assert e.name == "mission_state" and e.header == h
+    assert e.detail == {"from": "hovering", "to": "landing", "event": "battery_low",
+                        "battery_pct": 19.5, "stop_reason": "battery_reserve"}
+    assert MissionTransition.from_event(e) == t
+    plain = MissionTransition(MissionState.MOVING, MissionState.HOVERING,
+                              MissionEvent.TARGET_REACHED)
+    assert "stop_reason" not in plain.to_event(h).detail
+    assert MissionTransition.from_event(plain.to_event(h)) == plain
+    with pytest.raises(MonoexploreError, match="malformed transition"):
+        MissionTransition.from_event(Event(h, "mission_state", {"from": "hovering",
+                                                                "to": "flying", "event": "x"}))

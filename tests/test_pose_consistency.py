@@ -11,7 +11,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from monoexplore.errors import ConfigError
-from monoexplore.messages import Event, FlightState, Header, Image, Navdata
+from monoexplore.messages import (
+    Event,
+    FlightState,
+    Header,
+    Image,
+    Navdata,
+    SlamReport,
+    SlamState,
+    TrackingQuality,
+)
 from monoexplore.mission.consistency import ConsistencyConfig, PoseOdometryCheck
 from monoexplore.mission.emergency import RecoveryPhase
 from monoexplore.mission.state_machine import LandingReason, MissionState
@@ -191,9 +200,8 @@ def test_an_inconsistent_pose_is_moved_to_where_the_odometry_says():
 
 
 def _status(bus, t: int, quality: str, map_id: int) -> None:
-    bus.publish("/slam/status", Event(Header(0, t, "slam"), "slam_track", {
-        "quality": quality, "state": "tracking", "map_id": map_id, "tracked": 200,
-        "has_pose": False, "events": []}))
+    bus.publish("/slam/status", SlamReport(Header(0, t, "slam"), SlamState.TRACKING,
+                                           TrackingQuality(quality), map_id, 200, False))
 
 
 def _tick(clock, bus, comm, seconds: float, t: int, quality: str, map_id: int) -> int:

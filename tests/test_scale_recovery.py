@@ -13,8 +13,18 @@ import pytest
 from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
 from monoexplore.control import PidController
-from monoexplore.fusion.types import EstimatorMode, FilterState, S, TrackingQuality
-from monoexplore.messages import CmdVel, Event, FlightState, Header, Image, Navdata
+from monoexplore.fusion.types import EstimatorMode, FilterState, S
+from monoexplore.messages import (
+    CmdVel,
+    Event,
+    FlightState,
+    Header,
+    Image,
+    Navdata,
+    SlamReport,
+    SlamState,
+    TrackingQuality,
+)
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.nodes import ControlNode
 from monoexplore.mission.scale_recovery import (
@@ -142,9 +152,8 @@ def _comm(**mission: object):
 
 
 def _good_frames(bus: Bus, t_ns: int, quality: str = "good") -> None:
-    bus.publish("/slam/status", Event(Header(0, t_ns, "slam"), "slam_track", {
-        "quality": quality, "state": "tracking", "map_id": 1, "tracked": 200,
-        "has_pose": False, "events": []}))
+    bus.publish("/slam/status", SlamReport(Header(0, t_ns, "slam"), SlamState.TRACKING,
+                                           TrackingQuality(quality), 1, 200, False))
 
 
 def _run(clock, bus, comm, seconds: float, t0: int = 0, quality: str = "good",

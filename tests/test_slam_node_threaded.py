@@ -10,7 +10,7 @@ import numpy as np
 
 from monoexplore.bus import Bus
 from monoexplore.clock import SimClock
-from monoexplore.messages import Event, Header, Image
+from monoexplore.messages import Event, Header, Image, SlamReport
 from monoexplore.mission.nodes import SLAM_RESET, SlamNode
 from monoexplore.mission.topics import mission_registry
 from monoexplore.slam import SlamState, TrackResult
@@ -40,7 +40,7 @@ class _BlockingSlam:
 
 def _bus() -> tuple[Bus, list[Event]]:
     bus = Bus(SimClock(), mission_registry())
-    statuses: list[Event] = []
+    statuses: list[SlamReport] = []
     bus.subscribe("/slam/status", statuses.append)
     return bus, statuses
 

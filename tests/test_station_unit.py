@@ -27,6 +27,9 @@ from monoexplore.messages import (
     Image,
     OccupancyGrid,
     PointCloud,
+    SlamReport,
+    SlamState,
+    TrackingQuality,
 )
 from monoexplore.mission.commands import (
     GROUND_COMMAND,
@@ -138,10 +141,9 @@ def test_station_mode_waits_on_the_ground_for_takeoff_then_for_start():
     assert comm.fusion.altitude_checks == 1  # thesis §5.3: checked before the planning step
 
 
-def _status(t_ns: int, good: bool) -> Event:
-    return Event(Header(0, t_ns, "slam"), "slam_track", {
-        "quality": "good" if good else "poor", "state": "tracking", "map_id": 1, "tracked": 50,
-        "has_pose": True, "events": []})
+def _status(t_ns: int, good: bool) -> SlamReport:
+    return SlamReport(Header(0, t_ns, "slam"), SlamState.TRACKING,
+                      TrackingQuality.GOOD if good else TrackingQuality.POOR, 1, 50, True)
 
 
 @pytest.mark.parametrize(("detail", "reason", "stop"), [

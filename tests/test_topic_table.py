@@ -137,3 +137,5 @@ def test_docs_bus_md_lists_each_topic_with_the_same_publishers_and_subscribers(t
     assert _split(row["publisher"]) == _split(spec.publisher), topic
     assert _split(row["subscribers"].replace("–", "")) == set(spec.subscribers), topic
     assert re.fullmatch(r"yes|no", row["logged"]) and (row["logged"] == "yes") == spec.logged
+    if "type" in row:  # the message class the bus checks on publish
+        assert row["type"] == spec.msg_type.__name__, topic

@@ -198,6 +198,55 @@ class Strategy:
     rot: Rotation
 
 
+class TrackingQuality(enum.Enum):
+    """Per-frame SLAM tracking quality from the found/attempted ratio (PTAM, tum_ardrone:
+    good above 0.3, lost below 0.15). One definition for the SLAM, the filter and the bus."""
+
+    GOOD = "good"
+    POOR = "poor"
+    LOST = "lost"
+
+
+class SlamState(enum.Enum):
+    """The SLAM tracker's own state."""
+
+    INITIALISING = "initialising"  # no map yet: two-view initialisation running
+    TRACKING = "tracking"
+    LOST = "lost"  # relocalisation running every frame
+
+
+@dataclass(frozen=True, slots=True)
+class SlamReport:
+    """``/slam/status``, one per tracked frame (issue 12: typed, was a string-keyed dict).
+
+    ``header.stamp_ns`` is the frame's capture time; the frame's pose, when it has one, is on
+    ``/slam/pose`` with the same stamp. ``map_id`` changes whenever the SLAM starts a new map
+    (new frame and scale); ``tracked`` counts the patches found; ``events`` are the SLAM's own
+    event names in this frame (``initialised``, ``lost``, ``relocalised``...)."""
+
+    header: Header
+    state: SlamState
+    quality: TrackingQuality
+    map_id: int
+    tracked: int
+    has_pose: bool
+    events: tuple[str, ...] = ()
+
+    @property
+    def good(self) -> bool:
+        """Tracking, and this frame tracked well: the only frames the mission trusts."""
+        return self.quality is TrackingQuality.GOOD and self.state is SlamState.TRACKING
+
+    @classmethod
+    def from_legacy(cls, e: Event) -> SlamReport:
+        """A recording made before the type existed carried it as an ``Event`` named
+        ``slam_track`` with the same fields in its ``detail``."""
+        d = e.detail
+        return cls(e.header, SlamState(d["state"]), TrackingQuality(d["quality"]),
+                   int(d.get("map_id", 0)), int(d.get("tracked", 0)), bool(d["has_pose"]),
+                   tuple(str(x) for x in d.get("events", ())))
+
+
 @dataclass(frozen=True, slots=True)
 class Event:
     """A named, time-stamped event (tracking lost, rescale, target reached, collision...)."""

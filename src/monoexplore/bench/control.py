@@ -44,7 +44,7 @@ from monoexplore.messages import Event, Image
 from monoexplore.mission.commands import CommandSource, OperatorCommand, OperatorPhase
 from monoexplore.mission.config import MissionConfig
 from monoexplore.mission.evaluation import TruthLog
-from monoexplore.mission.state_machine import MissionState
+from monoexplore.mission.state_machine import MissionEvent, MissionState, MissionTransition
 
 
 @dataclass(frozen=True)
@@ -198,9 +198,10 @@ def _fly_script(mission: Any, drone: Blindfold, scorer: _Scorer, script: Control
                 room: str, seed: int, wall0: float, progress: bool) -> dict:
     comm = mission.comm
     events: list[Event] = []
-    states: list[dict] = []
+    states: list[MissionTransition] = []
     mission.bus.subscribe("/events", events.append)
-    mission.bus.subscribe("/mission/state", lambda e: states.append(dict(e.detail)))
+    mission.bus.subscribe("/mission/state",
+                          lambda e: states.append(MissionTransition.from_event(e)))
     out: dict = {"room": room, "seed": seed, "loop": "mission",
                  "strategy": StrategyKind.SQUARE.value}
 
@@ -249,7 +250,7 @@ def _fly_script(mission: Any, drone: Blindfold, scorer: _Scorer, script: Control
         if (len(mission.targets) >= n_corners and comm.sm.state is MissionState.HOVERING
                 and task is None):
             break
-    reached = sum(1 for d in states if d.get("event") == "target_reached")
+    reached = sum(1 for t in states if t.event is MissionEvent.TARGET_REACHED)
     out["square_rmse_m"] = float(np.sqrt(np.mean(np.square(sq_err)))) if sq_err else None
     out["square_corners_reached"] = f"{min(reached, n_corners)}/{n_corners}"
     out["square_tasks_sent"] = len(mission.targets)
@@ -270,7 +271,7 @@ def _fly_script(mission: Any, drone: Blindfold, scorer: _Scorer, script: Control
 
 
 def _finish(out: dict, mission: Any, scorer: _Scorer, events: list[Event],
-            states: list[dict], script: ControlScript, wall0: float) -> dict:
+            states: list[MissionTransition], script: ControlScript, wall0: float) -> dict:
     st = mission.fusion.current(mission.now_ns)
     s_true = scorer.log.true_scale(mission.slam_cams)
     out["scale_error"] = scale_error(st.scale, s_true) if s_true else None
@@ -278,8 +279,8 @@ def _finish(out: dict, mission: Any, scorer: _Scorer, events: list[Event],
     out["ekf_nees_mean"] = float(np.mean(nees)) if len(nees) else None
     out["ekf_nees_median"] = float(np.median(nees)) if len(nees) else None
     out["ate_rmse_m"] = scorer.log.ate()
-    out["mission_states"] = [f"{d.get('from')}>{d.get('to')} ({d.get('event')})"
-                             for d in states]
+    out["mission_states"] = [f"{t.old.value}>{t.new.value} ({t.event.value})"
+                             for t in states]
     out["events"] = dict(Counter(e.name for e in events))
     out["landed"] = _land(mission, scorer, script.land_timeout_s)
     out["collisions"] = scorer.probe.collisions

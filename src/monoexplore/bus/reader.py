@@ -24,6 +24,7 @@ from monoexplore.bus.bus import Bus
 from monoexplore.bus.errors import RecordingError
 from monoexplore.bus.ros2_schemas import codec_for_ros_type
 from monoexplore.clock import SimClock
+from monoexplore.messages import Event, SlamReport
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,8 +117,10 @@ def read_recording(
         if wanted is not None and channel.topic not in wanted:
             continue
         schema = records.schemas.get(channel.schema_id)
-        yield RecordedMessage(channel.topic, rec.log_time, _decode(factory, schema, channel, rec),
-                              rec.sequence)
+        msg = _decode(factory, schema, channel, rec)
+        if channel.topic == "/slam/status" and isinstance(msg, Event):  # before the type
+            msg = SlamReport.from_legacy(msg)
+        yield RecordedMessage(channel.topic, rec.log_time, msg, rec.sequence)
 
 
 def _decode(factory: DecoderFactory, schema: Schema | None, channel: Channel, rec: Message

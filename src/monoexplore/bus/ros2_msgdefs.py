@@ -3,9 +3,10 @@
 Standard types are copied field-for-field from ROS 2 Humble (comments dropped, every complex type
 fully qualified). ``monoexplore_msgs`` are ours: ``Strategy`` is the thesis's message (§5.3.2,
 DESIGN §3), ``Navdata`` mirrors :class:`monoexplore.messages.Navdata`, ``Event`` carries its
-``detail`` dict as JSON. :func:`concatenated_msgdef` emits the text the way ``ros2 bag record``
-does (the type, then each dependency after an ``=``-line and ``MSG: pkg/Type``), which is what
-``mcap-ros2-support``, ``rosbags`` and Foxglove parse.
+``detail`` dict as JSON, ``SlamStatus`` is :class:`monoexplore.messages.SlamReport`.
+:func:`concatenated_msgdef` emits the text the way ``ros2 bag record`` does (the type, then
+each dependency after an ``=``-line and ``MSG: pkg/Type``), which is what ``mcap-ros2-support``,
+``rosbags`` and Foxglove parse.
 """
 
 from __future__ import annotations
@@ -157,6 +158,17 @@ uint32 drone_state
 std_msgs/Header header
 string name
 string detail_json
+""",
+    "monoexplore_msgs/SlamStatus": """
+# One per tracked frame from the SLAM (/slam/status); the frame's pose is on /slam/pose
+# with the same stamp. state: initialising | tracking | lost; quality: good | poor | lost
+std_msgs/Header header
+string state
+string quality
+int32 map_id
+int32 tracked
+bool has_pose
+string[] events
 """,
 }
 

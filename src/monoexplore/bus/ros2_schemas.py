@@ -43,7 +43,10 @@ from monoexplore.messages import (
     PointCloud,
     PoseStamped,
     Rotation,
+    SlamReport,
+    SlamState,
     Strategy,
+    TrackingQuality,
 )
 
 
@@ -353,6 +356,18 @@ def event_from_ros(o: Any, seq: int) -> Event:
     return Event(header_from_ros(o.header, seq), str(o.name), detail)
 
 
+def slam_report_to_ros(m: SlamReport, _opts: EncodeOptions) -> dict:
+    return {"header": header_to_ros(m.header), "state": m.state.value,
+            "quality": m.quality.value, "map_id": int(m.map_id), "tracked": int(m.tracked),
+            "has_pose": bool(m.has_pose), "events": [str(e) for e in m.events]}
+
+
+def slam_report_from_ros(o: Any, seq: int) -> SlamReport:
+    return SlamReport(header_from_ros(o.header, seq), SlamState(o.state),
+                      TrackingQuality(o.quality), int(o.map_id), int(o.tracked),
+                      bool(o.has_pose), tuple(str(e) for e in o.events))
+
+
 CODECS: tuple[Codec, ...] = (
     Codec(Image, "sensor_msgs/msg/CompressedImage", image_to_ros, image_from_ros),
     Codec(Navdata, "monoexplore_msgs/msg/Navdata", navdata_to_ros, navdata_from_ros),
@@ -365,6 +380,8 @@ CODECS: tuple[Codec, ...] = (
     Codec(GridCells, "nav_msgs/msg/GridCells", cells_to_ros, cells_from_ros),
     Codec(Strategy, "monoexplore_msgs/msg/Strategy", strategy_to_ros, strategy_from_ros),
     Codec(Event, "monoexplore_msgs/msg/Event", event_to_ros, event_from_ros),
+    Codec(SlamReport, "monoexplore_msgs/msg/SlamStatus", slam_report_to_ros,
+          slam_report_from_ros),
 )
 _BY_TYPE = {c.msg_type: c for c in CODECS}
 _BY_ROS = {short_name(c.ros_type): c for c in CODECS}

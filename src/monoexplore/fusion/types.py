@@ -11,7 +11,7 @@ import numpy as np
 
 from monoexplore.errors import SensorError
 from monoexplore.geometry.transforms import rpy_to_quat
-from monoexplore.messages import Header, PoseStamped
+from monoexplore.messages import Header, PoseStamped, TrackingQuality  # one definition
 
 
 class S(enum.IntEnum):
@@ -40,14 +40,6 @@ VEL = slice(S.VX, S.VZ + 1)
 ATT = slice(S.ROLL, S.YAW + 1)
 
 
-class TrackingQuality(enum.Enum):
-    """Per-frame SLAM tracking quality (PTAM: good above 0.3, lost below 0.15)."""
-
-    GOOD = "good"
-    POOR = "poor"
-    LOST = "lost"
-
-
 @dataclass(frozen=True, slots=True)
 class SlamObservation:
     """One tracked frame from the SLAM: camera pose in the SLAM's own frame and scale.
@@ -74,7 +66,8 @@ class SlamObservation:
                               f"{self.stamp_ns!r}")
 
     @classmethod
-    def from_track(cls, stamp_ns: int, T_slam_cam: np.ndarray | None, quality: str,
+    def from_track(cls, stamp_ns: int, T_slam_cam: np.ndarray | None,
+                   quality: TrackingQuality | str,
                    map_id: int = 0) -> SlamObservation:
         """From a tracker's result: ``quality`` by value ("good"/"poor"/"lost"); no pose yet
         (``None``, before the map exists) is a LOST frame."""

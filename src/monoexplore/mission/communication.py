@@ -22,7 +22,10 @@ from monoexplore.messages import (
     Navdata,
     PoseStamped,
     Rotation,
+    SlamReport,
+    SlamState,
     Strategy,
+    TrackingQuality,
 )
 from monoexplore.mission.commands import (
     GROUND_COMMAND,
@@ -58,6 +61,7 @@ from monoexplore.mission.state_machine import (
     MissionEvent,
     MissionState,
     MissionStateMachine,
+    MissionTransition,
 )
 from monoexplore.mission.tasks import WaypointSequence, task_waypoints, yaw_steps
 
@@ -103,7 +107,7 @@ class CommunicationNode:
         self.touchdown_ns: int | None = None
         self._good = self._lost = self._nothing = self._seq = 0
         self._proven_m2 = math.inf  # floor proven free on the last "nothing" answer's map
-        self._slam_state = "initialising"
+        self._slam_state = SlamState.INITIALISING
         self._map_id: int | None = None  # the SLAM's active map (its status)
         self._loss_map_id: int | None = None  # ... when the current recovery began
         self._answer: Strategy | None = None
@@ -142,16 +146,15 @@ class CommunicationNode:
         bus.subscribe("/events", self._on_event)
 
     # --- inputs ---------------------------------------------------------------------------
-    def _on_status(self, s: Event) -> None:
-        q = s.detail["quality"]
-        self._slam_state = s.detail["state"]
-        self._map_id = s.detail.get("map_id")
-        self._good = self._good + 1 if q == "good" and self._slam_state == "tracking" else 0
+    def _on_status(self, s: SlamReport) -> None:
+        self._slam_state = s.state
+        self._map_id = s.map_id
+        self._good = self._good + 1 if s.good else 0
         if self._good:
             self._poor_since = None
         elif self._poor_since is None:
             self._poor_since = s.header.stamp_ns
-        self._lost = self._lost + 1 if q == "lost" else 0
+        self._lost = self._lost + 1 if s.quality is TrackingQuality.LOST else 0
 
     def _on_nav(self, n: Navdata) -> None:
         t = n.header.stamp_ns
@@ -239,7 +242,7 @@ class CommunicationNode:
         return self.took_off and nav is not None and nav.state not in _ON_GROUND
 
     def slam_status(self) -> SlamStatus:
-        if self._slam_state == "initialising":
+        if self._slam_state is SlamState.INITIALISING:
             return SlamStatus.INITIALISING
         return SlamStatus.TRACKING if self._good > 0 else SlamStatus.LOST
 
@@ -259,11 +262,13 @@ class CommunicationNode:
         if not self.sm.fire(ev, now_ns):
             return False
         self._entered_ns = now_ns
+        reason = None
         if self.sm.state in (_S.LANDING, _S.LANDED) and self.stop_reason is None:
-            self.stop_reason = str(detail.pop("stop_reason", STOP_REASONS.get(ev, ev.value)))
-            detail["stop_reason"] = self.stop_reason
-        self.bus.publish("/mission/state", event(self.bus, "mission_state", {
-            "from": old.value, "to": self.sm.state.value, "event": ev.value, **detail}))
+            self.stop_reason = reason = str(detail.pop("stop_reason",
+                                                       STOP_REASONS.get(ev, ev.value)))
+        self.bus.publish("/mission/state", MissionTransition(
+            old, self.sm.state, ev, reason, detail).to_event(
+                Header(0, self.bus.clock.now_ns(), "map")))
         self._enter(self.sm.state, now_ns)
         return True
 

@@ -54,11 +54,12 @@ from monoexplore.messages import (
     Path,
     PointCloud,
     PoseStamped,
+    SlamReport,
     Strategy,
 )
 from monoexplore.mission.config import FaultConfig
 from monoexplore.mission.scale_recovery import scale_trusted
-from monoexplore.slam import Slam, SlamState, TrackResult
+from monoexplore.slam import Slam, TrackResult
 
 log = logging.getLogger("monoexplore.mission")
 
@@ -376,10 +377,9 @@ class SlamNode:
         h = Header(self._seq, r.stamp_ns, "slam")
         if r.T_world_cam is not None:
             publish("/slam/pose", pose_from_T(r.T_world_cam, h))
-        publish("/slam/status", Event(h, "slam_track", {
-            "quality": r.quality.value, "state": r.state.value, "map_id": r.map_id,
-            "tracked": r.tracked, "has_pose": r.T_world_cam is not None,
-            "events": [e.value for e in r.events]}))
+        publish("/slam/status", SlamReport(h, r.state, r.quality, r.map_id, r.tracked,
+                                           r.T_world_cam is not None,
+                                           tuple(e.value for e in r.events)))
         self._seen(r, h, publish)
         now = self.bus.clock.now_ns()
         if r.map_version != self._map_version and now - self._map_sent_ns >= self.period:
@@ -439,13 +439,12 @@ class FusionNode:
                                                           h))
         self.bus.publish("/slam/view_points", PointCloud(h, sim.apply(c.points)))
 
-    def _on_status(self, s: Event) -> None:
-        self._status_map_id = s.detail["map_id"]
+    def _on_status(self, s: SlamReport) -> None:
+        self._status_map_id = s.map_id
         pose = self._slam_pose.msg
-        has = s.detail["has_pose"] and pose is not None and pose.header.stamp_ns == (
-            s.header.stamp_ns)
+        has = s.has_pose and pose is not None and pose.header.stamp_ns == s.header.stamp_ns
         obs = SlamObservation.from_track(s.header.stamp_ns, T_from_pose(pose) if has else None,
-                                         s.detail["quality"], s.detail["map_id"])
+                                         s.quality, s.map_id)
         self._emit(self.est.on_slam(obs))
 
     def _emit(self, events: list[Event]) -> None:
@@ -738,9 +737,8 @@ class ExplorationNode:
         bus.subscribe("/events", self._on_event)
 
     def _tracking(self) -> bool:
-        s = self.status.msg
-        return s is not None and s.detail["quality"] == "good" and s.detail["state"] == (
-            SlamState.TRACKING.value)
+        s: SlamReport | None = self.status.msg
+        return s is not None and s.good
 
     def _on_cloud(self, c: PointCloud) -> None:
         self._cloud = np.asarray(c.points, dtype=float).reshape(-1, 3)

@@ -39,7 +39,9 @@ from monoexplore.messages import (
     Navdata,
     OccupancyGrid,
     PoseStamped,
+    SlamReport,
     Strategy,
+    TrackingQuality,
 )
 from monoexplore.mission.commands import CommandSource, OperatorCommand
 from monoexplore.mission.communication import CommunicationNode
@@ -131,11 +133,11 @@ class Mission:
                 and e.detail.get("fault") == FaultKind.KILL_BA_WORKER.value):
             self.slam.kill_ba_worker()
 
-    def _on_status(self, s: Event) -> None:  # for the scale evaluation: GOOD SLAM poses
+    def _on_status(self, s: SlamReport) -> None:  # for the scale evaluation: GOOD SLAM poses
         p: PoseStamped | None = self._pose.msg
-        if s.detail["quality"] == "good" and p is not None and p.header.stamp_ns == (
+        if s.quality is TrackingQuality.GOOD and p is not None and p.header.stamp_ns == (
                 s.header.stamp_ns):
-            self.slam_cams.append((p.header.stamp_ns, np.array(p.position), s.detail["map_id"]))
+            self.slam_cams.append((p.header.stamp_ns, np.array(p.position), s.map_id))
 
     @property
     def now_ns(self) -> int:

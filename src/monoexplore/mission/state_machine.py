@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from monoexplore.messages import DroneState
+from monoexplore.errors import MonoexploreError
+from monoexplore.messages import DroneState, Event, Header
 
 
 class MissionState(enum.Enum):
@@ -179,3 +181,39 @@ class MissionStateMachine:
     @property
     def flying(self) -> bool:
         return self.state in _FLYING
+
+
+MISSION_STATE_EVENT = "mission_state"
+
+
+@dataclass(frozen=True)
+class MissionTransition:
+    """One change of mission state, as ``/mission/state`` carries it (issue 12: typed; on
+    the wire an ``Event`` named ``mission_state``, like the operator commands, so recordings
+    keep one schema). ``stop_reason`` is set on the way to LANDING / LANDED; ``detail`` holds
+    what the transition's cause adds (a yaw deviation, a relocation...)."""
+
+    old: MissionState
+    new: MissionState
+    event: MissionEvent
+    stop_reason: str | None = None
+    detail: Mapping[str, object] = field(default_factory=dict)
+
+    def to_event(self, header: Header) -> Event:
+        extra = {"stop_reason": self.stop_reason} if self.stop_reason is not None else {}
+        return Event(header, MISSION_STATE_EVENT, {
+            "from": self.old.value, "to": self.new.value, "event": self.event.value,
+            **dict(self.detail), **extra})
+
+    @classmethod
+    def from_event(cls, e: Event) -> MissionTransition:
+        """The transition carried by ``e``; ``MonoexploreError`` naming it if malformed."""
+        d = dict(e.detail)
+        try:
+            old, new = MissionState(d.pop("from")), MissionState(d.pop("to"))
+            ev = MissionEvent(d.pop("event"))
+        except (KeyError, ValueError) as exc:
+            raise MonoexploreError(f"/mission/state: malformed transition {e.detail!r} "
+                                   f"({exc})") from None
+        reason = d.pop("stop_reason", None)
+        return cls(old, new, ev, None if reason is None else str(reason), d)

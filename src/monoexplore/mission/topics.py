@@ -7,12 +7,13 @@ import dataclasses
 from typing import Any
 
 from monoexplore.bus import TopicRegistry, TopicSpec, default_registry
-from monoexplore.messages import Event, Path, PointCloud, PoseStamped
+from monoexplore.messages import Event, Path, PointCloud, PoseStamped, SlamReport
 
 SLAM_STATUS = TopicSpec(
-    "/slam/status", Event, 30.0, True, 0.5, min_rate_hz=10.0, publisher="slam",
+    "/slam/status", SlamReport, 30.0, True, 0.5, min_rate_hz=10.0, publisher="slam",
     subscribers=("fusion", "explore", "communication", "station"),
-    description="per frame: SLAM quality/state/map_id/tracked (the pose is on /slam/pose)")
+    description="per frame: SLAM state/quality/map_id/tracked/has_pose/events (the pose is "
+                "on /slam/pose, same stamp)")
 SLAM_MAP = TopicSpec(
     "/slam/map", PointCloud, None, False, None, publisher="slam", subscribers=("fusion", "station"),
     description="the whole SLAM map in the SLAM's own frame and scale (not recorded: "

@@ -8,19 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# one definition, on the bus too (issue 12: /slam/status is typed)
+from monoexplore.messages import SlamState, TrackingQuality
 
-class TrackingQuality(enum.Enum):
-    """Per-frame tracking quality from the found/attempted ratio (PTAM, tum_ardrone)."""
-
-    GOOD = "good"
-    POOR = "poor"
-    LOST = "lost"
-
-
-class SlamState(enum.Enum):
-    INITIALISING = "initialising"  # no map yet: two-view initialisation running
-    TRACKING = "tracking"
-    LOST = "lost"  # relocalisation running every frame
+__all__ = ["MapSnapshot", "SlamEvent", "SlamState", "TrackResult", "TrackingQuality"]
 
 
 class SlamEvent(enum.StrEnum):

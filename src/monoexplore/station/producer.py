@@ -106,8 +106,9 @@ class Producer:
         status, img = lt["/slam/status"].msg, lt["/drone/image"]
         ekf_z = pose.position[2] if pose is not None else None
         latency = None if img.msg is None else (img.received_ns - img.msg.header.stamp_ns) * 1e-9
-        slam = {} if status is None else {k: status.detail.get(k) for k in
-                                          ("quality", "state", "tracked", "map_id")}
+        slam = {} if status is None else {"quality": status.quality.value,
+                                          "state": status.state.value,
+                                          "tracked": status.tracked, "map_id": status.map_id}
         cloud = lt["/slam/map"].msg or lt["/slam/points"].msg
         slam["map_points"] = None if cloud is None else len(cloud.points)
         return {"mode": self.session.mode, "state": tap.state.value, "phase": tap.phase.value,

@@ -18,7 +18,7 @@ from monoexplore.mission.commands import (
     OperatorPhase,
     operator_phase,
 )
-from monoexplore.mission.state_machine import MissionState
+from monoexplore.mission.state_machine import MissionState, MissionTransition
 from monoexplore.station.config import StationConfig
 from monoexplore.station.topics import PROBE, has_topic
 
@@ -59,9 +59,10 @@ class StationTap:
         self.log_version += 1
 
     def _on_state(self, e: Event) -> None:
-        self.state = MissionState(e.detail["to"])
+        t = MissionTransition.from_event(e)
+        self.state = t.new
         self._append({"t_ns": e.header.stamp_ns, "kind": "state", "text":
-                      f"{e.detail['from']} -> {e.detail['to']} ({e.detail['event']})"})
+                      f"{t.old.value} -> {t.new.value} ({t.event.value})"})
 
     def _on_command(self, e: Event) -> None:
         d = e.detail
