@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from monoexplore.geometry.transforms import wrap_angle
 from monoexplore.world.floorplan import rasterize_room
 from monoexplore.world.room import CylinderObstacle, Room
 
@@ -159,7 +160,7 @@ def survey(room: Room, seconds: float, cfg: TrajectoryConfig) -> Trajectory:
     loop_yaw = textured_view_yaw(room, loop, loop_yaw, cfg)
     start = np.array([*room.start.position])
     yaw0 = room.start.yaw
-    yaw1 = yaw0 + _wrap(loop_yaw[0] - yaw0)
+    yaw1 = yaw0 + wrap_angle(loop_yaw[0] - yaw0)
     transit = float(np.linalg.norm(loop[0] - start))
     t_transit = max(
         transit / cfg.transit_speed_mps + 2.0, abs(yaw1 - yaw0) / cfg.transit_yaw_radps + 1.0
@@ -176,7 +177,7 @@ def survey(room: Room, seconds: float, cfg: TrajectoryConfig) -> Trajectory:
     # Loop at constant speed, as many laps as the time allows.
     laps, frac = np.divmod((t[~on] - t_transit) * speed, length)
     closed_xy = np.vstack([loop, loop[:1]])
-    closed_yaw = np.append(loop_yaw, loop_yaw[-1] + _wrap(loop_yaw[0] - loop_yaw[-1]))
+    closed_yaw = np.append(loop_yaw, loop_yaw[-1] + wrap_angle(loop_yaw[0] - loop_yaw[-1]))
     xy[~on, 0] = np.interp(frac, arc, closed_xy[:, 0])
     xy[~on, 1] = np.interp(frac, arc, closed_xy[:, 1])
     lap_turn = closed_yaw[-1] - closed_yaw[0]
@@ -317,11 +318,11 @@ def textured_view_yaw(room: Room, loop: np.ndarray, loop_yaw: np.ndarray,
         return loop_yaw
     states = np.deg2rad(np.arange(0.0, 360.0, YAW_STEP_DEG))
     frac = np.stack([view_fraction(pano, np.full(len(sub), y), hfov) for y in states], axis=1)
-    dev = np.vectorize(_wrap)(states[None, :] - loop_yaw[sub, None])
+    dev = wrap_angle(states[None, :] - loop_yaw[sub, None])
     path = textured_yaw_path(frac, dev, cfg.min_textured_view,
                              math.radians(cfg.max_view_offset_deg))
     yaw = np.unwrap(states[path])
-    turn = yaw[-1] + _wrap(yaw[0] - yaw[-1]) - yaw[0]  # over one lap, back to the start
+    turn = yaw[-1] + wrap_angle(yaw[0] - yaw[-1]) - yaw[0]  # over one lap, back to the start
     trend = np.linspace(0.0, turn, len(sub), endpoint=False)
     yaw = ndimage.gaussian_filter1d(yaw - trend, 2.0, mode="wrap") + trend
     idx = np.append(sub, len(loop))
@@ -404,7 +405,3 @@ def _outward_yaw(loop: np.ndarray, sigma_pts: float) -> np.ndarray:
     trend = np.linspace(0, 2 * math.pi * turns, len(yaw), endpoint=False)
     smooth = ndimage.gaussian_filter1d(yaw - trend, max(sigma_pts, 1.0), mode="wrap")
     return smooth + trend
-
-
-def _wrap(a: float) -> float:
-    return math.pi - ((math.pi - a) % (2 * math.pi))
