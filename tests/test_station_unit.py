@@ -593,6 +593,39 @@ def test_refused_commands_reach_the_mission_at_a_bounded_rate(monkeypatch):
     assert submitted[-1].reason == NO_TOKEN and len(submitted) == 4
 
 
+def test_a_viewer_reconnect_storm_is_turned_away_before_its_handshake(monkeypatch):
+    """Issue 14 item 5: new viewer sessions are admitted at most ``viewer_sessions_per_s``
+    a second (bursts of one second's worth); beyond it the upgrade request is answered 503
+    before any handshake or payload; the operator's (the session token) always gets in."""
+    from websockets.datastructures import Headers
+    from websockets.http11 import Request
+
+    import monoexplore.station.server as server_mod
+    from monoexplore.errors import ConfigError
+    from monoexplore.station.config import StationConfig
+    from monoexplore.station.hub import Hub
+    from monoexplore.station.server import BUSY, StationServer
+
+    now = [100.0]
+    monkeypatch.setattr(server_mod.time, "monotonic", lambda: now[0])
+    srv = StationServer(None, Hub(), "the-token", StationConfig(viewer_sessions_per_s=3.0))
+
+    def upgrade(query: str = ""):
+        return srv.process_request(None, Request(f"/ws{query}", Headers()))
+
+    assert [upgrade("?token=wrong") is None for _ in range(5)] == [True] * 3 + [False] * 2
+    busy = upgrade()
+    assert busy.status_code == 503 and busy.body == BUSY.encode()
+    assert srv.viewers_turned_away == 3
+    assert all(upgrade("?token=the-token") is None for _ in range(10))  # never limited
+    now[0] += 1.0  # a second later: three more
+    assert [upgrade() is None for _ in range(4)] == [True] * 3 + [False]
+    page = srv.process_request(None, Request("/", Headers()))
+    assert page.status_code == 200  # the page itself is never limited
+    with pytest.raises(ConfigError, match=r"station\.viewer_sessions_per_s"):
+        StationConfig(viewer_sessions_per_s=0.0)
+
+
 def _ws_command(port: int, query: str, command: str) -> dict:
     """Connect, read the hello, send one command; the server's reply."""
     from websockets.sync.client import connect

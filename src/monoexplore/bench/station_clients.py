@@ -18,6 +18,9 @@ WRONG_TOKEN = "wrong-token"
 #: the thousands of viewer connections reuse the operator's closed ephemeral port (Linux
 #: routes all of 127.0.0.0/8 to the loopback)
 OPERATOR_SOURCE = "127.0.0.2"
+#: a viewer the station turned away (503, too many new sessions) tries again this much later,
+#: as the page does after a closed connection (station.js: ``setTimeout(connect, 1000)``)
+RETRY_S = 1.0
 
 
 def stalled_client(port: int, host: str = "127.0.0.1") -> socket.socket:
@@ -36,7 +39,9 @@ def churning_viewers(port: int, n: int, stop: Any, tries: list[str],
     payloads, try to command (a ``takeoff`` with a wrong token), drop the connection; again
     (after ``pause_s``; 0: at once, as fast as they can) until ``stop`` (a
     ``threading.Event`` or a ``multiprocessing`` one) is set. Each session appends the role
-    the server gave it to ``tries`` (``error: ...`` if it failed)."""
+    the server gave it to ``tries`` (``error: ...`` if it failed; one turned away by the
+    station's session limit tries again after :data:`RETRY_S`, as the page does)."""
+    from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
     def viewer(k: int) -> None:
@@ -53,6 +58,9 @@ def churning_viewers(port: int, n: int, stop: Any, tries: list[str],
                         ws.recv(timeout=5)
                     ws.send(json.dumps({"type": "command", "command": "takeoff",
                                         "token": WRONG_TOKEN}))
+            except InvalidStatus as exc:  # turned away (503): again after 1 s, as the page does
+                tries.append(f"error: {type(exc).__name__} {exc.response.status_code}")
+                stop.wait(RETRY_S)
             except Exception as exc:  # a refused or timed-out connection counts as such
                 tries.append(f"error: {type(exc).__name__}")
             if pause_s > 0:
@@ -69,7 +77,10 @@ def churning_viewers(port: int, n: int, stop: Any, tries: list[str],
 def viewers_process(port: int, n: int, stop: Any, results: Any, pause_s: float = 0.0) -> None:
     """:func:`churning_viewers` in a process of its own (as browsers are), until ``stop``;
     then puts ``{"tries": {role or error: sessions}, "cpu_s": this process's CPU}`` on the
-    ``results`` queue. The process runs at the lowest CPU priority (``nice 19``): viewers are
+    ``results`` queue. The process runs at the lowest CPU priority (``nice 19``, and on Linux
+    ``SCHED_IDLE``: it runs only on a core nothing else wants, and a waking mission thread
+    preempts it at once -- at nice 19 alone it still took 60 s of CPU in a 146 s run on the
+    2 cores, and every wake-up of the mission's threads could wait behind it): viewers are
     browsers on other machines, and on a 2-core bench machine their own CPU would otherwise
     be charged to the mission's tick times; what the mission pays for them (the server's
     sockets, handshakes, payloads and the refused commands) stays in its own process."""
@@ -78,6 +89,8 @@ def viewers_process(port: int, n: int, stop: Any, results: Any, pause_s: float =
 
     with contextlib.suppress(OSError, AttributeError):
         os.nice(19)
+    with contextlib.suppress(OSError, AttributeError):  # Linux: below every nice level, and
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # preempted at once
     tries: list[str] = []
     churning_viewers(port, n, stop, tries, pause_s=pause_s)
     ru = resource.getrusage(resource.RUSAGE_SELF)

@@ -37,12 +37,16 @@ class StationConfig:
     # viewer's frames come late instead. An operator's command waits at most this long for
     # the mission's answer.
     server_nice: int = 10
+    # (issue 14) new viewer sessions (no session token) admitted a second, bursts of one
+    # second's worth; beyond it the handshake is refused with 503 before any payload is sent
+    viewer_sessions_per_s: float = 20.0
     command_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("telemetry_hz", "camera_hz", "map_hz", "cloud_hz", "trajectory_spacing_s",
                      "send_period_s", "realtime_factor", "probe_period_s",
-                     "feature_pose_age_s", "refused_log_per_s", "command_timeout_s"):
+                     "feature_pose_age_s", "refused_log_per_s", "command_timeout_s",
+                     "viewer_sessions_per_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"station.{name} must be a positive number, got {v!r}")

@@ -31,6 +31,24 @@ from monoexplore.station.hub import Hub, token_ok
 log = logging.getLogger(__name__)
 STATIC_FILES = ("index.html", "station.js", "station.css")
 NO_TOKEN = "refused: no valid session token (read-only viewer)"
+BUSY = "station busy: too many new viewer sessions a second, retry later\n"
+_REASONS = {200: "OK", 404: "Not Found", 503: "Service Unavailable"}
+
+
+class TokenBucket:
+    """At most ``rate`` a second on average, bursts of one second's worth (at least 1)."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate, self.budget, self.t = rate, max(rate, 1.0), time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.budget = min(max(self.rate, 1.0), self.budget + (now - self.t) * self.rate)
+        self.t = now
+        if self.budget >= 1.0:
+            self.budget -= 1.0
+            return True
+        return False
 
 
 class CommandSink(Protocol):
@@ -49,7 +67,7 @@ def static_asset(name: str) -> bytes | None:
 def http_response(status: int, body: bytes, content_type: str) -> Response:
     headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(body))),
                        ("Cache-Control", "no-store"), ("X-Content-Type-Options", "nosniff")])
-    return Response(status, "OK" if status == 200 else "Not Found", headers, body)
+    return Response(status, _REASONS[status], headers, body)
 
 
 def role_for(path: str, token: str) -> str:
@@ -70,12 +88,21 @@ class StationServer:
         self.server: Server | None = None
         self.refused_unlogged = 0  # refused at the server, over the log rate (all time)
         self._unlogged_since = 0  # ... since the last one handed to the mission
-        self._refused_budget, self._refused_t = 1.0, time.monotonic()
+        self._refusals = TokenBucket(config.refused_log_per_s)
+        self._refusals.budget = 1.0
+        # (issue 14) new viewer sessions a second: a reconnect storm is turned away before its
+        # handshake (503), so it cannot take the CPU the drone's loop needs; operators (the
+        # session token) are always let in
+        self._viewer_sessions = TokenBucket(config.viewer_sessions_per_s)
+        self.viewers_turned_away = 0
 
     def process_request(self, conn: ServerConnection, request: Request) -> Response | None:
         path = urlparse(request.path).path
         if path == "/ws":
-            return None  # the WebSocket handshake
+            if role_for(request.path, self.token) == "operator" or self._viewer_sessions.take():
+                return None  # the WebSocket handshake
+            self.viewers_turned_away += 1
+            return http_response(503, BUSY.encode(), "text/plain; charset=utf-8")
         name = "index.html" if path == "/" else path.lstrip("/")
         body = static_asset(name)
         if body is None:
@@ -162,15 +189,7 @@ class StationServer:
 
     def _may_log_refusal(self) -> bool:
         """A token bucket of ``refused_log_per_s`` (burst 1 second's worth)."""
-        rate = self.cfg.refused_log_per_s
-        now = time.monotonic()
-        self._refused_budget = min(max(rate, 1.0),
-                                   self._refused_budget + (now - self._refused_t) * rate)
-        self._refused_t = now
-        if self._refused_budget >= 1.0:
-            self._refused_budget -= 1.0
-            return True
-        return False
+        return self._refusals.take()
 
 
 def _peer(ws: ServerConnection) -> str:

@@ -137,6 +137,7 @@ def _server_stats(server: Any) -> dict[str, Any]:
     return {"pid": os.getpid(), "connections": len(conns),
             "max_buffered_bytes": max(buffered, default=0),
             "refused_unlogged": server.refused_unlogged,
+            "viewers_turned_away": server.viewers_turned_away,
             "hub_bytes": server.hub.nbytes()}
 
 
