@@ -1,5 +1,5 @@
 """autoInit (tum_ardrone): phases, keyframe requests, retries with alternating direction,
-failure after the last attempt, and a closed-loop run on the synthetic drone."""
+failure after the last attempt (the closed loop is the mission's own: test_control_closed_loop)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,7 @@ import math
 
 import pytest
 
-from _closed_loop import Loop
 from _states import make_state
-from _synth_drone import SynthConfig
 from monoexplore.control.autoinit import (
     TRANSITIONS,
     AutoInit,
@@ -22,8 +20,6 @@ from monoexplore.control.autoinit import (
     Takeoff,
 )
 from monoexplore.control.config import AutoInitConfig
-from monoexplore.fusion import FusionConfig, FusionEvent
-from monoexplore.fusion.config import ProcessNoise, VelocityFrame
 
 S_NS = 1_000_000_000
 
@@ -133,18 +129,6 @@ def test_stays_within_the_height_limits() -> None:
 def test_every_transition_is_declared() -> None:
     assert (Phase.START, next(iter(TRANSITIONS))[1]) in TRANSITIONS
     assert all(nxt in Phase for nxt, _ in TRANSITIONS.values())
-
-
-def test_closed_loop_initialises_and_aligns_the_map() -> None:
-    calm = ProcessNoise(accel_xy_mps2=0.1, accel_z_mps2=0.1, attitude_rate_radps=0.05,
-                        yaw_accel_radps2=0.2)
-    loop = Loop(SynthConfig(seed=2, sigma_slam_pos_m=0.02, process=calm),
-                FusionConfig(velocity_frame=VelocityFrame.BODY))
-    assert loop.run_autoinit(AutoInit()) is StepStatus.DONE
-    names = [e.name for e in loop.events]
-    assert FusionEvent.ALIGNED in names
-    st = loop.est.current_state(loop.now)
-    assert st.tracking_good and abs(st.scale / loop.drone.cfg.slam_scale - 1) < 0.1
 
 
 def test_every_action_autoinit_can_ask_for_is_one_the_mission_carries_out() -> None:

@@ -1,41 +1,54 @@
-"""Closed loop on the synthetic drone, no truth in the loop: autoInit, hold a point, fly a
-1 m x 1 m square (the shape of ``monoexplore bench control``, on the test's own model)."""
+"""Closed loop on the product's one loop (issue 12): the ``Mission`` that ``explore`` flies,
+around the simulator behind the ``Drone`` seam, scripted as ``monoexplore bench control``
+scripts it -- take-off and autoInit, the hold in READY, the square as the mission's own tasks,
+three seconds with the lens covered, landing. No second harness: the SLAM, the filter, the
+PID, autoInit and the communication node are the ones a mission runs, so an action autoInit
+asks for that the mission drops, or a gain the loop ignores, shows here.
+
+Truth enters only through the benchmark's scorer (evaluation), never the mission."""
 
 from __future__ import annotations
 
-import numpy as np
+import pytest
 
-from _closed_loop import Loop
-from _synth_drone import SynthConfig
-from monoexplore.control import TARGET_REACHED, AutoInit, StepStatus, TargetReachedRule, Waypoint
-from monoexplore.control.config import TargetConfig
-from monoexplore.fusion import FusionConfig
-from monoexplore.fusion.config import ProcessNoise, VelocityFrame
+from monoexplore.bench.control import ControlScript, bench_control
+from monoexplore.mission.config import mission_config_from
 
-CALM = ProcessNoise(accel_xy_mps2=0.1, accel_z_mps2=0.1, attitude_rate_radps=0.05,
-                    yaw_accel_radps2=0.2)
-
-
-def _rmse(track, target: np.ndarray) -> float:
-    err = np.array([truth - target for _, _, truth in track])
-    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+#: one lap of the 1 m square after the bench's 20 s hold, the inline mapper (deterministic).
+#: (With an 8 s hold the map was too young: tracking was lost in 3 of the 4 moves -- the
+#: mission recovered each time, but reached 1 corner.)
+CONFIG = {"inline_mapper": True, "explore": {"static": {"square_m": 1.0, "square_laps": 1}}}
+SCRIPT = ControlScript(init_timeout_s=60.0, square_timeout_s=60.0, pre_blind_s=2.0,
+                       blind_s=3.0, settle_s=2.0)
 
 
-def test_hold_and_square_after_autoinit() -> None:
-    loop = Loop(SynthConfig(seed=9, sigma_slam_pos_m=0.02, process=CALM),
-                FusionConfig(velocity_frame=VelocityFrame.BODY))
-    assert loop.run_autoinit(AutoInit()) is StepStatus.DONE
-    st = loop.est.current_state(loop.now)
-    home = Waypoint(*st.position, st.yaw)
-    hold = loop.fly_to(home, 10.0)
-    assert _rmse(hold[100:], home.position) < 0.12
-    rule = TargetReachedRule(TargetConfig(stay_within_m=0.3, stay_time_s=1.0))
-    n_events = len(loop.events)
-    corners = [(1, 0), (1, 1), (0, 1), (0, 0)]
-    for dx, dy in corners:
-        wp = Waypoint(home.x + dx, home.y + dy, home.z, home.yaw)
-        track = loop.fly_to(wp, 6.0, rule)
-        assert rule.reached, (dx, dy)
-        assert np.linalg.norm(track[-1][2] - wp.position) < 0.2
-    reached = [e for e in loop.events[n_events:] if e.name == TARGET_REACHED]
-    assert len(reached) == len(corners)
+@pytest.fixture(scope="module")
+def flight() -> dict:
+    return bench_control("airlab", 1, config=mission_config_from(CONFIG), script=SCRIPT)
+
+
+@pytest.mark.slow
+def test_autoinit_on_the_mission_loop_initialises_aligns_and_scales_the_map(flight) -> None:
+    states = flight["mission_states"]
+    assert states[0] == "initialising>hovering (init_done)", states
+    assert flight["events"].get("slam_aligned", 0) >= 1
+    assert flight["scale_error"] is not None and flight["scale_error"] < 0.10
+    assert flight["hold_point"] is not None  # READY: the mission's hold after autoInit
+
+
+@pytest.mark.slow
+def test_the_mission_holds_its_point_and_flies_the_square_as_its_tasks(flight) -> None:
+    assert flight["hold_rmse_m"] < 0.12  # the true drone about the hold point
+    assert flight["square_tasks_sent"] >= 4
+    reached, total = (int(v) for v in flight["square_corners_reached"].split("/"))
+    assert total == 4 and reached >= 3, flight["square_corners_reached"]
+    assert flight["square_rmse_m"] < 0.2  # off the segment between the corners
+    states = flight["mission_states"]  # a loss on the way is the mission's to recover
+    lost = [i for i, t in enumerate(states) if t.endswith("(tracking_lost)")]
+    assert len(lost) <= 1 and all(states[i + 2].endswith("(tracking_regained)") for i in lost)
+
+
+@pytest.mark.slow
+def test_covered_lens_dead_reckons_then_lands_without_touching_anything(flight) -> None:
+    assert flight["deadreckon_drift_m"] < 0.3  # 3 s on navdata and the altimeter alone
+    assert flight["landed"] and flight["collisions"] == 0

@@ -20,7 +20,9 @@ SLAM_MAP = TopicSpec(
                 "/slam/points carries it in the map frame)")
 MISSION_STATE = TopicSpec(
     "/mission/state", Event, None, True, None, publisher="communication",
-    subscribers=("station",), description="mission state transitions (thesis Fig. 4.7)")
+    subscribers=("station",),
+    description="mission state transitions (thesis Fig. 4.7): a MissionTransition "
+                "(mission/state_machine.py) at both ends")
 
 PLANNER_PATH = TopicSpec(
     "/planner/path", Path, None, True, None, publisher="explore",
