@@ -640,3 +640,18 @@ def test_the_drone_node_publishes_guarded_navdata_and_says_how_much_it_corrected
     clock.set_ns(20 * MS)
     node.step(20 * MS)
     assert seen == [0.2, 0.2, 0.2, 0.2] and told == [{"corrected": 1, "total": 1}]
+
+
+def test_a_drone_command_travels_as_an_event_and_comes_back_typed():
+    """Issue 12: the communication node's take-off / land / motor-cut requests are typed at
+    both ends; on the wire the ``drone_command`` Event recordings have always carried."""
+    from monoexplore.errors import MonoexploreError
+    from monoexplore.mission.commands import DRONE_COMMAND, DroneAction, DroneCommand
+
+    h = Header(0, 7, "map")
+    for action in DroneAction:
+        e = DroneCommand(action).to_event(h)
+        assert (e.name, e.detail, e.header) == (DRONE_COMMAND, {"action": action.value}, h)
+        assert DroneCommand.from_event(e) == DroneCommand(action)
+    with pytest.raises(MonoexploreError, match="malformed drone_command"):
+        DroneCommand.from_event(Event(h, DRONE_COMMAND, {"action": "flip"}))

@@ -27,6 +27,7 @@ from monoexplore.mission.state_machine import MissionState
 
 GROUND_COMMAND = "/ground/command"
 REQUEST, RESULT = "operator_command", "command_result"
+DRONE_COMMAND = "drone_command"  # the communication node -> the drone node, on /events
 
 
 class OperatorCommand(enum.Enum):
@@ -52,6 +53,34 @@ class OperatorPhase(enum.Enum):
     RECOVERING = "recovering"  # SLAM lost: the emergency behaviour
     LANDING = "landing"
     LANDED = "landed"
+
+
+class DroneAction(enum.Enum):
+    """What the communication node asks of the drone itself (the drone node carries it out)."""
+
+    TAKEOFF = "takeoff"
+    LAND = "land"
+    EMERGENCY = "emergency"  # cut the motors at once
+
+
+@dataclass(frozen=True)
+class DroneCommand:
+    """``drone_command`` on ``/events`` (issue 12: typed at both ends; an ``Event`` on the
+    wire, ``detail = {"action": ...}`` as recordings have always had it)."""
+
+    action: DroneAction
+
+    def to_event(self, header: Header) -> Event:
+        return Event(header, DRONE_COMMAND, {"action": self.action.value})
+
+    @classmethod
+    def from_event(cls, e: Event) -> DroneCommand:
+        """The command carried by ``e``; ``MonoexploreError`` naming it if malformed."""
+        try:
+            return cls(DroneAction(e.detail["action"]))
+        except (KeyError, ValueError) as exc:
+            raise MonoexploreError(f"/events: malformed {DRONE_COMMAND} {e.detail!r} "
+                                   f"({exc})") from None
 
 
 @dataclass(frozen=True)

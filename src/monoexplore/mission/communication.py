@@ -33,6 +33,8 @@ from monoexplore.mission.commands import (
     CommandRequest,
     CommandResult,
     CommandSource,
+    DroneAction,
+    DroneCommand,
     OperatorCommand,
     OperatorPhase,
     command_verdict,
@@ -45,7 +47,6 @@ from monoexplore.mission.nodes import (
     BLANK_VIEW_CONFLICT,
     BLIND_TURN,
     BLIND_TURN_END,
-    DRONE_COMMAND,
     LOOK_FAILED,
     NOTHING_TO_EXPLORE,
     SLAM_RESET,
@@ -220,8 +221,7 @@ class CommunicationNode:
                            stop_reason="operator_emergency")
             self.control.send(CmdVel())  # all zeros, not the PID: no attempt to hold a pose
             if self.took_off:
-                self.bus.publish("/events", event(self.bus, DRONE_COMMAND,
-                                                  {"action": "emergency"}))
+                self._drone(DroneAction.EMERGENCY)
 
     def _may_request(self, now_ns: int) -> bool:
         """Ask the planner for a task only after START (operator or auto), while tracking. The
@@ -310,10 +310,15 @@ class CommunicationNode:
             self.touchdown_ns = now_ns
             self.control.send(CmdVel())
 
+    def _drone(self, action: DroneAction) -> None:
+        """Ask the drone node for a take-off, a landing or a motor cut."""
+        self.bus.publish("/events", DroneCommand(action).to_event(
+            Header(0, self.bus.clock.now_ns(), "map")))
+
     def _land_now(self, now_ns: int) -> None:
         self._land_goal, self._land_cmd_ns = None, now_ns
         self.control.hover()
-        self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "land"}))
+        self._drone(DroneAction.LAND)
 
     def _over_floor(self, st: FilterState) -> bool:
         return (st.altimeter_range_m is not None
@@ -493,7 +498,7 @@ class CommunicationNode:
         for a in out.actions:
             if isinstance(a, Takeoff):
                 self.takeoff_ns = self.takeoff_ns or now_ns
-                self.bus.publish("/events", event(self.bus, DRONE_COMMAND, {"action": "takeoff"}))
+                self._drone(DroneAction.TAKEOFF)
             elif isinstance(a, ResetSlam):
                 self.bus.publish("/events", event(self.bus, SLAM_RESET))
             elif isinstance(a, SendCommand):

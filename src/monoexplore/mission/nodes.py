@@ -57,6 +57,7 @@ from monoexplore.messages import (
     SlamReport,
     Strategy,
 )
+from monoexplore.mission.commands import DRONE_COMMAND, DroneAction, DroneCommand
 from monoexplore.mission.config import FaultConfig
 from monoexplore.mission.scale_recovery import scale_trusted
 from monoexplore.slam import Slam, TrackResult
@@ -64,7 +65,7 @@ from monoexplore.slam import Slam, TrackResult
 log = logging.getLogger("monoexplore.mission")
 
 _TOPIC = {Image: "/drone/image", Navdata: "/drone/navdata", Altimeter: "/drone/altimeter"}
-DRONE_COMMAND, SLAM_RESET, NOTHING_TO_EXPLORE = "drone_command", "slam_reset", "nothing_to_explore"
+SLAM_RESET, NOTHING_TO_EXPLORE = "slam_reset", "nothing_to_explore"
 TASK_FAILED = "task_failed"  # tracking lost on the way: the target is not explorable either
 BLANK_VIEW_CONFLICT = "blank_view_conflict"  # a plain surface seen where the map was free
 BLIND_TURN = "blind_turn"  # (issue 11) a turn on the spot goes on with tracking lost
@@ -140,13 +141,13 @@ class DroneNode:
     def _on_event(self, e: Event) -> None:
         if e.name != DRONE_COMMAND:
             return
-        action = e.detail.get("action")
-        if action == "takeoff":
+        action = DroneCommand.from_event(e).action
+        if action is DroneAction.TAKEOFF:
             self.takeoff_ns = self.bus.clock.now_ns()
             self.drone.takeoff()
-        elif action == "land":
+        elif action is DroneAction.LAND:
             self.drone.land()
-        elif action == "emergency":  # the operator's Emergency: cut the motors
+        else:  # EMERGENCY, the operator's: cut the motors
             self.drone.emergency()
 
     def _inject_reset(self) -> None:
