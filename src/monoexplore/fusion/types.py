@@ -67,14 +67,12 @@ class SlamObservation:
 
     @classmethod
     def from_track(cls, stamp_ns: int, T_slam_cam: np.ndarray | None,
-                   quality: TrackingQuality | str,
-                   map_id: int = 0) -> SlamObservation:
-        """From a tracker's result: ``quality`` by value ("good"/"poor"/"lost"); no pose yet
-        (``None``, before the map exists) is a LOST frame."""
+                   quality: TrackingQuality, map_id: int = 0) -> SlamObservation:
+        """From a tracker's result (``/slam/status``); no pose yet (``None``, before the map
+        exists) is a LOST frame."""
         if T_slam_cam is None:
             return cls(int(stamp_ns), np.eye(4), TrackingQuality.LOST, map_id)
-        return cls(int(stamp_ns), np.asarray(T_slam_cam, dtype=float), TrackingQuality(quality),
-                   map_id)
+        return cls(int(stamp_ns), np.asarray(T_slam_cam, dtype=float), quality, map_id)
 
 
 class EstimatorMode(enum.Enum):

@@ -54,6 +54,7 @@ from monoexplore.mission.nodes import (
     ControlNode,
     FusionNode,
     event,
+    now_header,
 )
 from monoexplore.mission.scale_recovery import ScalePhase, ScaleRecovery, scale_trusted
 from monoexplore.mission.state_machine import (
@@ -267,8 +268,7 @@ class CommunicationNode:
             self.stop_reason = reason = str(detail.pop("stop_reason",
                                                        STOP_REASONS.get(ev, ev.value)))
         self.bus.publish("/mission/state", MissionTransition(
-            old, self.sm.state, ev, reason, detail).to_event(
-                Header(0, self.bus.clock.now_ns(), "map")))
+            old, self.sm.state, ev, reason, detail).to_event(now_header(self.bus)))
         self._enter(self.sm.state, now_ns)
         return True
 
@@ -312,8 +312,7 @@ class CommunicationNode:
 
     def _drone(self, action: DroneAction) -> None:
         """Ask the drone node for a take-off, a landing or a motor cut."""
-        self.bus.publish("/events", DroneCommand(action).to_event(
-            Header(0, self.bus.clock.now_ns(), "map")))
+        self.bus.publish("/events", DroneCommand(action).to_event(now_header(self.bus)))
 
     def _land_now(self, now_ns: int) -> None:
         self._land_goal, self._land_cmd_ns = None, now_ns

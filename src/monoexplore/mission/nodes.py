@@ -81,8 +81,13 @@ NAVDATA_CORRECTED = "navdata_corrected"  # (issue 14) velocities replaced by the
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
 
 
+def now_header(bus: Bus, frame: str = "map") -> Header:
+    """The header of a message the mission sends now (events, transitions, drone commands)."""
+    return Header(0, bus.clock.now_ns(), frame)
+
+
 def event(bus: Bus, name: str, detail: dict | None = None, frame: str = "map") -> Event:
-    return Event(Header(0, bus.clock.now_ns(), frame), name, dict(detail or {}))
+    return Event(now_header(bus, frame), name, dict(detail or {}))
 
 
 class NavdataSpikeGuard:
@@ -823,7 +828,7 @@ class ExplorationNode:
         """The occupancy and visited grids on the bus (the occupancy grid returned): after
         each decision, at each coverage sample and once at landing, so that a recording
         scores without the process (``monoexplore score``)."""
-        h = header or Header(0, self.bus.clock.now_ns(), "map")
+        h = header or now_header(self.bus)
         grid = self.planner.occupancy_msg(h)
         self.bus.publish("/map/occupancy", grid)
         self.bus.publish("/map/visited", self.planner.visited_msg(h))

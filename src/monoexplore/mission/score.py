@@ -36,7 +36,7 @@ from monoexplore.eval.metrics import EvaluationError, path_length_m, world_to_ma
 from monoexplore.eval.report import atomic_write, load_report, write_report
 from monoexplore.eval.trajectory import read_tum
 from monoexplore.messages import Event, GridCells, OccupancyGrid, PoseStamped
-from monoexplore.mission.commands import DRONE_COMMAND, DroneAction
+from monoexplore.mission.commands import DRONE_COMMAND, DroneAction, DroneCommand
 from monoexplore.mission.evaluation import visited_grid
 from monoexplore.viz.map_figure import save_coverage_plot, save_map_figure
 from monoexplore.world.geometry import distance_to_surfaces
@@ -109,7 +109,7 @@ def _read(run_mcap: Path) -> _Recorded:
             ts.append(m.header.stamp_ns)
             xyz.append(tuple(float(v) for v in m.position))
         elif (isinstance(m, Event) and takeoff is None and m.name == DRONE_COMMAND
-              and m.detail.get("action") == DroneAction.TAKEOFF.value):
+              and DroneCommand.from_event(m).action is DroneAction.TAKEOFF):
             takeoff = m.header.stamp_ns
     if not grids:
         raise EvaluationError(f"{run_mcap}: no /map/occupancy message: nothing to score")

@@ -36,10 +36,12 @@ _REASONS = {200: "OK", 404: "Not Found", 503: "Service Unavailable"}
 
 
 class TokenBucket:
-    """At most ``rate`` a second on average, bursts of one second's worth (at least 1)."""
+    """At most ``rate`` a second on average, bursts of one second's worth (at least 1);
+    ``start`` tokens at first (default: a full bucket)."""
 
-    def __init__(self, rate: float) -> None:
-        self.rate, self.budget, self.t = rate, max(rate, 1.0), time.monotonic()
+    def __init__(self, rate: float, start: float | None = None) -> None:
+        self.rate, self.t = rate, time.monotonic()
+        self.budget = max(rate, 1.0) if start is None else start
 
     def take(self) -> bool:
         now = time.monotonic()
@@ -88,8 +90,7 @@ class StationServer:
         self.server: Server | None = None
         self.refused_unlogged = 0  # refused at the server, over the log rate (all time)
         self._unlogged_since = 0  # ... since the last one handed to the mission
-        self._refusals = TokenBucket(config.refused_log_per_s)
-        self._refusals.budget = 1.0
+        self._refusals = TokenBucket(config.refused_log_per_s, start=1.0)
         # (issue 14) new viewer sessions a second: a reconnect storm is turned away before its
         # handshake (503), so it cannot take the CPU the drone's loop needs; operators (the
         # session token) are always let in
