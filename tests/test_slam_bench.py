@@ -13,8 +13,9 @@ from monoexplore.dataset import EurocWriter
 from monoexplore.errors import ConfigError, DatasetError
 from monoexplore.eval.trajectory import read_tum
 from monoexplore.geometry.transforms import R_BODY_CAM, make_T, matrix_to_quat
+from monoexplore.geometry.transforms import invert_T as invert
 from monoexplore.messages import Header, Image
-from monoexplore.slam.se3 import invert, so3_exp
+from monoexplore.slam.se3 import so3_exp
 from test_slam_scene import box_room, sideways_then_arc
 
 DT_NS = 33_333_333

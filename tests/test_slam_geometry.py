@@ -9,7 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from monoexplore.eval.trajectory import associate, ate_rmse, read_tum, umeyama, write_tum
-from monoexplore.slam.se3 import invert, rotation_angle, scaled_motion, so3_exp, so3_log
+from monoexplore.geometry.transforms import invert_T as invert
+from monoexplore.slam.se3 import rotation_angle, scaled_motion, so3_exp, so3_log
 from monoexplore.slam.two_view import (
     parallax_angles,
     relative_pose,

@@ -6,14 +6,13 @@ Pure functions on ``(x, P)``; the stateful bookkeeping (time, baselines, queues)
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from monoexplore.errors import SensorError
 from monoexplore.fusion.config import MotionModelParams, ProcessNoise
 from monoexplore.fusion.motion_model import jacob_f, motion_model, process_noise_fast, wrap_yaw
 from monoexplore.fusion.types import STATE_DIM
+from monoexplore.geometry.transforms import wrap_angle
 
 _I = np.eye(STATE_DIM)
 
@@ -30,7 +29,7 @@ def ekf_predict(
 def wrap_innovation(y: np.ndarray, angular: np.ndarray) -> np.ndarray:
     """Wrap the angular components of an innovation to (-pi, pi] (in place)."""
     for k in np.flatnonzero(angular):
-        y[k] = math.pi - (math.pi - y[k]) % (2.0 * math.pi)
+        y[k] = wrap_angle(y[k])
     return y
 
 

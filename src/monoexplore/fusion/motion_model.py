@@ -25,6 +25,7 @@ import numpy as np
 
 from monoexplore.fusion.config import MotionModelParams, ProcessNoise
 from monoexplore.fusion.types import STATE_DIM, S
+from monoexplore.geometry.transforms import wrap_angle
 
 _EYE = np.eye(STATE_DIM)
 
@@ -77,8 +78,8 @@ def state_derivative(x: np.ndarray, u: np.ndarray, p: MotionModelParams) -> np.n
 
 def wrap_yaw(x: np.ndarray) -> np.ndarray:
     """Keep yaw and the navdata yaw offset in (-pi, pi] (in place; returns ``x``)."""
-    x[S.YAW] = math.pi - (math.pi - x[S.YAW]) % (2.0 * math.pi)
-    x[S.NAV_YAW_OFFSET] = math.pi - (math.pi - x[S.NAV_YAW_OFFSET]) % (2.0 * math.pi)
+    x[S.YAW] = wrap_angle(x[S.YAW])
+    x[S.NAV_YAW_OFFSET] = wrap_angle(x[S.NAV_YAW_OFFSET])
     return x
 
 

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from monoexplore.geometry.transforms import invert_T as invert
 from monoexplore.slam.features import Corners
 from monoexplore.slam.pyramid import Mosaic
-from monoexplore.slam.se3 import camera_centre, invert
+from monoexplore.slam.se3 import camera_centre
 from monoexplore.slam.types import MapSnapshot
 
 

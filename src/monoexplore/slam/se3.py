@@ -57,14 +57,6 @@ def se3_exp(xi: np.ndarray) -> np.ndarray:
     return T
 
 
-def invert(T: np.ndarray) -> np.ndarray:
-    R, t = T[:3, :3], T[:3, 3]
-    out = np.eye(4)
-    out[:3, :3] = R.T
-    out[:3, 3] = -R.T @ t
-    return out
-
-
 def rotation_angle(R: np.ndarray) -> float:
     """Angle (rad) of a rotation matrix."""
     return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))

@@ -17,6 +17,7 @@ import numpy as np
 
 from monoexplore.errors import SensorError
 from monoexplore.geometry.camera import CameraModel
+from monoexplore.geometry.transforms import invert_T as invert
 from monoexplore.messages import Image
 from monoexplore.slam.atlas import Atlas, MapSlot
 from monoexplore.slam.ba_worker import ProcessBundleAdjuster
@@ -36,7 +37,7 @@ from monoexplore.slam.pyramid import (
     to_grey,
 )
 from monoexplore.slam.relocaliser import Relocaliser
-from monoexplore.slam.se3 import invert, rotation_angle
+from monoexplore.slam.se3 import rotation_angle
 from monoexplore.slam.state import Outcome, classify_quality, transition
 from monoexplore.slam.tracker import Tracker, TrackOutcome
 from monoexplore.slam.types import MapSnapshot, SlamEvent, SlamState, TrackingQuality, TrackResult

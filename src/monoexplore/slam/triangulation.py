@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from monoexplore.geometry.transforms import invert_T as invert
 from monoexplore.slam.features import Corners
 from monoexplore.slam.patch_search import (
     align,
@@ -17,7 +18,7 @@ from monoexplore.slam.patch_search import (
     warped_template_coords,
 )
 from monoexplore.slam.pyramid import Mosaic, PinholeCamera
-from monoexplore.slam.se3 import camera_centre, invert
+from monoexplore.slam.se3 import camera_centre
 from monoexplore.slam.two_view import triangulate, triangulation_angles
 
 
