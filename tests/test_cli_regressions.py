@@ -80,7 +80,8 @@ def test_bench_control_flies_the_gains_of_its_config_file(tmp_path, monkeypatch,
     seen = {}
 
     def stop_before_take_off(mission, *a, **k):
-        seen["pid"], seen["autoinit"] = mission.control.pid.gains, mission.comm.autoinit.cfg
+        seen["pid"] = mission.control.pid.gains
+        seen["autoinit"] = mission.comm.executive.autoinit.cfg
         seen["slam"], seen["strategy"] = mission.slam.config, mission.config.explore.strategy
         return {}  # no flight needed: the wiring is what is tested
 

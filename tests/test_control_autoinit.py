@@ -139,9 +139,9 @@ def test_every_action_autoinit_can_ask_for_is_one_the_mission_carries_out() -> N
     import typing
 
     from monoexplore.control import autoinit
-    from monoexplore.mission.communication import CommunicationNode
+    from monoexplore.mission.executive import MissionExecutive
 
-    handled = inspect.getsource(CommunicationNode._initialising)
+    handled = inspect.getsource(MissionExecutive._initialising)
     kinds = typing.get_args(autoinit.Action)
     assert {k.__name__ for k in kinds} == {"Takeoff", "SendCommand", "HoldPosition",
                                            "ResetSlam"}

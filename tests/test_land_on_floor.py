@@ -47,7 +47,7 @@ def _lands(seen: list[Event]) -> int:
 
 def test_over_a_counter_the_drone_flies_back_over_the_floor_then_lands():
     clock, bus, comm, fusion, seen, t = _setup()
-    comm.user_land = True
+    comm.executive.user_land = True
     t = _run(clock, bus, comm, 0.5, t)
     assert comm.sm.state is MissionState.LANDING
     moves = [e for e in seen if e.name == "landing_to_floor"]
@@ -63,7 +63,7 @@ def test_over_a_counter_the_drone_flies_back_over_the_floor_then_lands():
 
 def test_the_move_is_bounded_in_time():
     clock, bus, comm, _fusion, seen, t = _setup()
-    comm.user_land = True
+    comm.executive.user_land = True
     t = _run(clock, bus, comm, comm.cfg.mission.land_move_timeout_s - 0.5, t)
     assert _lands(seen) == 0
     _run(clock, bus, comm, 1.0, t)
@@ -73,13 +73,13 @@ def test_the_move_is_bounded_in_time():
 def test_no_move_on_an_untrusted_pose_or_from_far_away():
     clock, bus, comm, fusion, seen, t = _setup()
     fusion.std = None  # the scale is not trusted: the pose may be metres off
-    comm.user_land = True
+    comm.executive.user_land = True
     _run(clock, bus, comm, 0.1, t)
     assert _lands(seen) == 1 and not any(e.name == "landing_to_floor" for e in seen)
 
     clock, bus, comm, fusion, seen, t = _setup()
     fusion.xy = (0.5 + comm.cfg.mission.land_floor_max_m + 0.5, -0.3)
-    comm.user_land = True
+    comm.executive.user_land = True
     _run(clock, bus, comm, 0.1, t)
     assert _lands(seen) == 1 and not any(e.name == "landing_to_floor" for e in seen)
 
@@ -87,6 +87,6 @@ def test_no_move_on_an_untrusted_pose_or_from_far_away():
 def test_over_the_floor_it_lands_at_once():
     clock, bus, comm, fusion, seen, t = _setup()
     fusion.elevation = 0.0
-    comm.user_land = True
+    comm.executive.user_land = True
     _run(clock, bus, comm, 0.1, t)
     assert _lands(seen) == 1 and not any(e.name == "landing_to_floor" for e in seen)

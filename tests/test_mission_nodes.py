@@ -238,10 +238,13 @@ def test_recovery_lands_when_navdata_odometry_says_it_wanders_blind():
     max_blind_travel_m of it during a recovery lands the drone."""
     clock, bus, comm, _cmds = comm_with(MissionParams(max_blind_travel_m=1.0,
                                                      recovery_timeout_s=60.0))
-    comm.recovery.remember(0.0, 0.0, 1.0, 0.0)
+    comm.executive.recovery.remember(0.0, 0.0, 1.0, 0.0)
     comm.sm.state = MissionState.HOVERING  # as after autoInit
-    comm._airborne_once = True
-    comm._fire(MissionEvent.TRACKING_LOST, 0)
+    comm.executive._airborne_once = True
+    ex = comm.executive
+    ex._begin(comm.inputs(0))  # one step of the state machine, as a tick runs it
+    ex._fire(MissionEvent.TRACKING_LOST, 0)
+    comm._carry_out(ex._end(), 0)
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
     t = 0
     for _ in range(300):  # 1.5 s at 200 Hz, 1 m/s ground speed: 1.5 m of blind travel
@@ -255,7 +258,7 @@ def test_recovery_lands_when_navdata_odometry_says_it_wanders_blind():
             break
     assert comm.sm.state in (MissionState.LANDING, MissionState.LANDED)
     assert comm.sm.reason is LandingReason.LOST
-    assert 1.0 < comm.odometry_m < 1.1
+    assert 1.0 < comm.executive.odometry_m < 1.1
 
 
 def test_control_climbs_when_the_altimeter_says_it_skims_a_surface():
@@ -417,12 +420,13 @@ def test_the_fallback_landing_trusts_navdata_only() -> None:
                             0, 0.5, 80.0, state)]
 
     drone = NavdataOnlyDrone()
-    comm = SimpleNamespace(sm=SimpleNamespace(reason=None), touchdown_ns=None)
+    comm = SimpleNamespace(sm=SimpleNamespace(reason=None),
+                           executive=SimpleNamespace(touchdown_ns=None))
     mission = SimpleNamespace(drone=drone, comm=comm, now_ns=123)
     assert _emergency_landing(mission) == "emergency landing"
     assert drone.landing and drone.sent == [CmdVel()]
     assert drone.spins == 4  # stopped at the first LANDED navdata, not at the timeout
-    assert comm.touchdown_ns == 123 and comm.sm.reason is not None
+    assert comm.executive.touchdown_ns == 123 and comm.sm.reason is not None
 
 
 class _WrongVzFusion:
@@ -557,9 +561,9 @@ def test_a_camera_stream_that_stops_is_a_loss_that_no_stale_count_ends():
     ``regained_frames`` of them track."""
     params = MissionParams(recovery_timeout_s=60.0)
     clock, bus, comm, _ = comm_with(params)
-    comm.recovery.remember(0.0, 0.0, 1.0, 0.0)
+    comm.executive.recovery.remember(0.0, 0.0, 1.0, 0.0)
     comm.sm.state = MissionState.HOVERING  # as after autoInit
-    comm._airborne_once = True
+    comm.executive._airborne_once = True
     frame = np.zeros((4, 4), np.uint8)
     states, t = [], 0
 
@@ -575,18 +579,18 @@ def test_a_camera_stream_that_stops_is_a_loss_that_no_stale_count_ends():
 
     for _ in range(100):  # 2 s tracking well (the stream's first ticks, before its rate is
         tick(True)  # measured, are a loss of their own, recovered)
-    assert comm.sm.state is MissionState.HOVERING and comm._good > 10
-    losses, recoveries = comm.tracking_losses, comm.recoveries
+    assert comm.sm.state is MissionState.HOVERING and comm.executive._good > 10
+    losses, recoveries = comm.executive.tracking_losses, comm.executive.recoveries
     for _ in range(100):  # 2 s without a frame
         tick(False)
     blind = states[100:]
-    assert comm.tracking_losses == losses + 1 and comm.recoveries == recoveries
+    assert comm.executive.tracking_losses == losses + 1 and comm.executive.recoveries == recoveries
     first = blind.index(MissionState.PTAM_TRACKING_RECOVERING)
     assert set(blind[first:]) == {MissionState.PTAM_TRACKING_RECOVERING}  # no churn
     for _ in range(40):  # frames again: 10 GOOD in a row end the recovery
         tick(True)
-    assert comm.sm.state is MissionState.HOVERING and comm.recoveries == recoveries + 1
-    assert comm.tracking_losses == losses + 1
+    assert comm.sm.state is MissionState.HOVERING and comm.executive.recoveries == recoveries + 1
+    assert comm.executive.tracking_losses == losses + 1
 
 
 def _nav_v(t_ns: int, vx: float, vy: float = 0.0, vz: float = 0.0) -> Navdata:

@@ -129,8 +129,8 @@ def test_a_stuck_pose_starts_a_new_map_in_the_air():
     clock, bus, comm, _fusion, states = _comm()
     seen = _events(bus)
     _run_stuck(comm, bus, clock, 5.0)
-    assert states == ["reinitialising"] and comm.reinits == 1
-    assert comm.pose_inconsistencies == 1
+    assert states == ["reinitialising"] and comm.executive.reinits == 1
+    assert comm.executive.pose_inconsistencies == 1
     ev = [e for e in seen if e.name == "pose_inconsistent"]
     assert len(ev) == 1 and ev[0].detail["residual_m"] > 0.6
     assert "slam_reset" in [e.name for e in seen]
@@ -140,7 +140,8 @@ def test_a_stuck_pose_with_no_reinit_left_lands_as_lost():
     clock, bus, comm, _fusion, states = _comm(max_reinits=0)
     _run_stuck(comm, bus, clock, 5.0)
     assert states == ["landing"] and comm.sm.state is MissionState.LANDING
-    assert comm.sm.reason is LandingReason.LOST and comm.stop_reason == "pose_inconsistent"
+    assert comm.sm.reason is LandingReason.LOST
+    assert comm.executive.stop_reason == "pose_inconsistent"
 
 
 def test_a_relocation_restarts_the_window_but_a_rescale_does_not():
@@ -148,7 +149,7 @@ def test_a_relocation_restarts_the_window_but_a_rescale_does_not():
     t = _run_stuck(comm, bus, clock, 3.2)  # window full, 0.2 s above the bound
     bus.publish("/events", Event(Header(0, t, "map"), "pose_relocated", {"dx_m": 0.1}))
     t = _run_stuck(comm, bus, clock, 3.0, t)  # the window refills: not yet
-    assert states == [] and comm.pose_inconsistencies == 0
+    assert states == [] and comm.executive.pose_inconsistencies == 0
     t = _run_stuck(comm, bus, clock, 1.0, t)
     assert states == ["reinitialising"]
 
@@ -186,7 +187,7 @@ def test_an_inconsistent_pose_is_moved_to_where_the_odometry_says():
     from test_scale_recovery import _run
 
     t = _run(clock, bus, comm, 3.5)  # hovering, consistent: an anchor at (0.5, -0.3)
-    assert comm.consistency.anchor is not None
+    assert comm.executive.consistency.anchor is not None
     t1 = _run_stuck(comm, bus, clock, 5.0, t)
     ev = next(e for e in seen if e.name == "pose_inconsistent")
     flown = 0.3 * (ev.header.stamp_ns - t) * 1e-9  # forward at yaw 0 from the anchor
@@ -239,7 +240,7 @@ def test_a_new_untrusted_map_is_not_a_recovery_but_the_lost_map_or_a_trusted_one
     fusion.xy, fusion.std = (2.0, -0.3), None
     t = _tick(clock, bus, comm, 0.6, t, "good", 2)
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
-    comm.recovery.phase = RecoveryPhase.WAIT
+    comm.executive.recovery.phase = RecoveryPhase.WAIT
     _tick(clock, bus, comm, 0.1, t, "good", 2)
     assert comm.sm.state is not MissionState.PTAM_TRACKING_RECOVERING
 
@@ -301,4 +302,5 @@ def test_past_the_reinit_budget_the_unbounded_cycle_lands():
         t = _tick(clock, bus, comm, 2.0, t, "good", 2)
         t = _tick(clock, bus, comm, 1.0, t, "lost", 2)
     assert comm.sm.state is MissionState.LANDING
-    assert comm.stop_reason == "untrusted_too_long" and comm.sm.reason is LandingReason.LOST
+    assert comm.executive.stop_reason == "untrusted_too_long"
+    assert comm.sm.reason is LandingReason.LOST

@@ -49,6 +49,15 @@ def fstate(t_ns: int = 0, z: float = 1.2, scale: float | None = 1.0,
                        1.0, std, 0.0, z)
 
 
+
+def _call(comm, t: int, step) -> None:
+    """Run one of the executive's own steps at ``t`` on the node's inputs, as a tick would,
+    and carry out what it answers (a test reaching into one step of the state machine)."""
+    ex = comm.executive
+    ex._begin(comm.inputs(t))
+    step(t)
+    comm._carry_out(ex._end(), t)
+
 def test_trust_needs_an_alignment_and_a_converged_scale() -> None:
     assert scale_trusted(fstate(), 0.1)
     assert not scale_trusted(fstate(scale=None, std=None), 0.1)  # no alignment (map reset)
@@ -145,9 +154,10 @@ def _comm(**mission: object):
     comm = CommunicationNode(bus, fusion, ControlNode(bus, fusion, PidController()), cfg)
     states: list[str] = []
     bus.subscribe("/mission/state", lambda e: states.append(e.detail["to"]))
-    comm.sm.state, comm.started, comm._airborne_once = MissionState.HOVERING, True, True
-    comm.took_off = comm._auto_sent = True
-    comm.takeoff_ns = 0
+    ex = comm.executive
+    ex.sm.state, ex.started, ex._airborne_once = MissionState.HOVERING, True, True
+    ex.took_off = comm._auto_sent = True
+    ex.takeoff_ns = 0
     return clock, bus, comm, fusion, states
 
 
@@ -186,7 +196,7 @@ def test_an_unscaled_map_sends_the_mission_to_scale_recovery_and_back() -> None:
     fusion.std = 0.03
     _run(clock, bus, comm, 2.0, t)
     assert states == ["scale_recovery", "hovering"]
-    assert comm.unscaled_flight_s == 0.0
+    assert comm.executive.unscaled_flight_s == 0.0
 
 
 def test_a_scale_that_never_comes_back_lands_the_drone() -> None:
@@ -195,7 +205,7 @@ def test_a_scale_that_never_comes_back_lands_the_drone() -> None:
     _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 2.0)
     assert states[:2] == ["scale_recovery", "landing"]
     assert comm.sm.reason is LandingReason.LOST
-    assert comm.stop_reason == "scale_recovery_failed"
+    assert comm.executive.stop_reason == "scale_recovery_failed"
 
 
 def _events(bus: Bus) -> list[Event]:
@@ -209,7 +219,7 @@ def test_a_failed_scale_recovery_starts_a_new_map_in_the_air_that_restores_the_s
     seen = _events(bus)
     fusion.std = 0.5
     t = _run(clock, bus, comm, comm.cfg.scale_recovery.timeout_s + 1.0)
-    assert states == ["scale_recovery", "reinitialising"] and comm.reinits == 1
+    assert states == ["scale_recovery", "reinitialising"] and comm.executive.reinits == 1
     fusion.std = 0.03  # the new map's scale converges
     _run(clock, bus, comm, 20.0, t)
     assert states == ["scale_recovery", "reinitialising", "hovering"]
@@ -217,17 +227,17 @@ def test_a_failed_scale_recovery_starts_a_new_map_in_the_air_that_restores_the_s
     assert "slam_reset" in names  # a new map ...
     assert not any(e.name == "drone_command" and e.detail.get("action") == "takeoff"
                    for e in seen)  # ... started in the air
-    assert comm.stop_reason is None
+    assert comm.executive.stop_reason is None
 
 
 def test_a_scale_that_never_comes_back_is_retried_on_new_maps_then_lands() -> None:
     clock, bus, comm, fusion, states = _comm()
     fusion.std = 0.5
     _run(clock, bus, comm, 3 * (comm.cfg.scale_recovery.timeout_s + 20.0))
-    assert comm.reinits == comm.cfg.mission.max_reinits == 2
+    assert comm.executive.reinits == comm.cfg.mission.max_reinits == 2
     assert states == ["scale_recovery", "reinitialising", "hovering"] * 2 + [
         "scale_recovery", "landing", "landed"][:len(states) - 6]
-    assert comm.stop_reason == "scale_recovery_failed"
+    assert comm.executive.stop_reason == "scale_recovery_failed"
 
 
 def test_a_new_map_that_never_initialises_lands_after_turning_to_other_views() -> None:
@@ -244,8 +254,8 @@ def test_a_new_map_that_never_initialises_lands_after_turning_to_other_views() -
 
     _run(clock, bus, comm, 120.0, t, quality="lost", before=note_yaw)
     assert comm.sm.state in (MissionState.LANDING, MissionState.LANDED)
-    assert comm.stop_reason == "reinit_failed" and comm.sm.reason is LandingReason.LOST
-    assert comm.autoinit.attempts == comm.cfg.control.autoinit.max_attempts
+    assert comm.executive.stop_reason == "reinit_failed" and comm.sm.reason is LandingReason.LOST
+    assert comm.executive.autoinit.attempts == comm.cfg.control.autoinit.max_attempts
     # it turned between attempts (a plain wall fails every time), each time a quarter turn
     # from where it faced (this filter's heading never moves, so always to +90 degrees)
     assert yaws == {0.0, round(math.pi / 2, 2)}
@@ -284,11 +294,11 @@ def test_recovery_points_are_remembered_only_on_a_map_with_a_trusted_scale() -> 
     fusion.std = 0.5  # aligned, not converged: hovering falls into SCALE_RECOVERY ...
     t = _run(clock, bus, comm, 2.0)
     comm.sm.state = MissionState.HOVERING  # ... test _hovering's bookkeeping on its own
-    comm._remember(t)
-    assert len(comm.recovery.good_positions) == 0
+    _call(comm, t, comm.executive._remember)
+    assert len(comm.executive.recovery.good_positions) == 0
     fusion.std = 0.02
-    comm._remember(t + 20 * MS)
-    assert len(comm.recovery.good_positions) == 1
+    _call(comm, t + 20 * MS, comm.executive._remember)
+    assert len(comm.executive.recovery.good_positions) == 1
 
 
 def test_the_control_node_holds_x_y_by_hover_only_when_asked() -> None:
@@ -343,13 +353,13 @@ def test_losing_the_scale_mid_task_stops_the_task_and_counts_no_unscaled_flight(
     from monoexplore.control import Waypoint
     from monoexplore.mission.tasks import WaypointSequence
 
-    comm.task = WaypointSequence([Waypoint(3.0, 0.0, 1.2, 0.0)], comm.cfg.control.target, 0.25,
-                                 0.14)
+    comm.executive.task = WaypointSequence([Waypoint(3.0, 0.0, 1.2, 0.0)],
+                                           comm.cfg.control.target, 0.25, 0.14)
     _run(clock, bus, comm, 0.5)
     fusion.std = None
     _run(clock, bus, comm, 0.5, int(0.5e9))
-    assert comm.sm.state is MissionState.SCALE_RECOVERY and comm.task is None
-    assert comm.unscaled_flight_s <= 0.021  # at most the one tick that saw the loss
+    assert comm.sm.state is MissionState.SCALE_RECOVERY and comm.executive.task is None
+    assert comm.executive.unscaled_flight_s <= 0.021  # at most the one tick that saw the loss
     assert comm.sm.history[-1][2] is MissionEvent.SCALE_UNTRUSTED
 
 
@@ -358,8 +368,8 @@ def test_hovering_on_poor_tracking_turns_on_the_spot_instead_of_waiting() -> Non
     _run(clock, bus, comm, 3.0, quality="poor")
     assert comm.sm.state is MissionState.HOVERING  # not yet: poor for 3 s only
     _run(clock, bus, comm, 1.5, int(3e9), quality="poor")
-    assert comm.sm.state is MissionState.MOVING and comm.poor_turns == 1
-    wps = comm.task.waypoints
+    assert comm.sm.state is MissionState.MOVING and comm.executive.poor_turns == 1
+    wps = comm.executive.task.waypoints
     assert {(w.x, w.y) for w in wps} == {(0.5, -0.3)}  # no translation
     assert wps[-1].yaw == pytest.approx(np.radians(45.0))
 
@@ -407,9 +417,10 @@ def _turn_comm(blind_wait_s: float = 20.0):
     events: list[Event] = []
     bus.subscribe("/mission/state", lambda e: states.append(e.detail["to"]))
     bus.subscribe("/events", events.append)
-    comm.sm.state, comm.started, comm._airborne_once = MissionState.HOVERING, True, True
-    comm.took_off = comm._auto_sent = True
-    comm.takeoff_ns = 0
+    ex = comm.executive
+    ex.sm.state, ex.started, ex._airborne_once = MissionState.HOVERING, True, True
+    ex.took_off = comm._auto_sent = True
+    ex.takeoff_ns = 0
     return clock, bus, comm, fusion, states, events
 
 
@@ -427,7 +438,7 @@ def _fly_turn(clock, bus, comm, fusion, seconds: float, t0: int, quality: str) -
 
 def _start_turn(clock, bus, comm, fusion) -> int:
     t = _fly_turn(clock, bus, comm, fusion, 4.5, 0, "poor")  # poor 4 s: a 45 deg poor turn
-    assert comm.sm.state is MissionState.MOVING and comm.task.is_turn
+    assert comm.sm.state is MissionState.MOVING and comm.executive.task.is_turn
     return t
 
 
@@ -439,13 +450,13 @@ def test_a_turn_on_the_spot_that_loses_tracking_goes_on_blind_then_recovers() ->
     t = _start_turn(clock, bus, comm, fusion)
     t = _fly_turn(clock, bus, comm, fusion, 3.0, t, "lost")
     assert "ptam_tracking_lost" not in states
-    assert comm.blind_turns == 1
+    assert comm.executive.blind_turns == 1
     assert fusion.yaw == pytest.approx(np.radians(45.0))  # the turn was finished
     assert comm.sm.state is MissionState.SCALE_RECOVERY  # holding, excited vertically
     _fly_turn(clock, bus, comm, fusion, 4.0, t, "good")
     assert comm.sm.state is MissionState.HOVERING
     ends = [e.detail for e in events if e.name == "blind_turn_end"]
-    assert ends and ends[0]["regained"] is True and comm.blind_turns_regained == 1
+    assert ends and ends[0]["regained"] is True and comm.executive.blind_turns_regained == 1
     assert not any(e.name == "look_failed" for e in events)
 
 
@@ -463,7 +474,7 @@ def test_blind_turns_off_restores_the_thesis_recovery() -> None:
     clock, bus, comm, fusion, states, _events = _turn_comm(blind_wait_s=0.0)
     t = _start_turn(clock, bus, comm, fusion)
     _fly_turn(clock, bus, comm, fusion, 0.5, t, "lost")
-    assert "ptam_tracking_lost" in states and comm.blind_turns == 0
+    assert "ptam_tracking_lost" in states and comm.executive.blind_turns == 0
 
 
 def test_a_blind_turn_onto_a_new_map_that_never_gets_its_scale_goes_back() -> None:
@@ -494,7 +505,7 @@ def test_a_rejected_alignment_puts_the_pose_back_where_the_drone_held() -> None:
     fusion.std = None  # no alignment: scale recovery, holding at (0.5, -0.3)
     t = _run(clock, bus, comm, 1.0)
     assert comm.sm.state is MissionState.SCALE_RECOVERY
-    anchor = comm.scale_recovery.anchor
+    anchor = comm.executive.scale_recovery.anchor
     assert anchor is not None and (anchor.x, anchor.y) == (0.5, -0.3)
     fusion.std, fusion.xy = 0.03, (2.0, -0.3)  # trusted, but 1.5 m away from the hold
     _run(clock, bus, comm, 2.0, t)
@@ -517,7 +528,8 @@ def test_a_tracking_loss_recovery_waits_on_navdata_odometry() -> None:
     clock, bus, comm, _fusion, states = _comm()
     _run(clock, bus, comm, 1.0)
     t = clock.now_ns()
-    comm._fire(MissionEvent.TRACKING_LOST, t)  # -> PTAM_TRACKING_LOST -> RECOVERING
+    _call(comm, t, lambda now: comm.executive._fire(MissionEvent.TRACKING_LOST, now))
+    # -> PTAM_TRACKING_LOST -> RECOVERING
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING
     seen: dict[RecoveryPhase, list[CmdVel]] = {}
     for k in range(1, 361):  # 1.8 s at 200 Hz, drifting forward at 0.3 m/s
@@ -529,10 +541,10 @@ def test_a_tracking_loss_recovery_waits_on_navdata_odometry() -> None:
             bus.publish("/drone/image", Image(Header(0, t, "camera"), np.zeros((2, 2), np.uint8)))
             _good_frames(bus, t, "lost")
             comm.tick(t)
-            seen.setdefault(comm.recovery.phase, []).append(comm.control.tick(t))
+            seen.setdefault(comm.executive.recovery.phase, []).append(comm.control.tick(t))
     assert comm.sm.state is MissionState.PTAM_TRACKING_RECOVERING, states
     assert all(c == CmdVel() for c in seen[RecoveryPhase.HOVER][1:])  # the firmware's hover
-    assert comm.recovery.phase is RecoveryPhase.WAIT
+    assert comm.executive.recovery.phase is RecoveryPhase.WAIT
     assert comm.control._hover_xy and comm.control.pid.target == Waypoint(
         *fstate().position, 0.0)  # held where the wait began
     assert seen[RecoveryPhase.WAIT][-1].linear_x < -0.1  # back, against the drift

@@ -129,7 +129,7 @@ def test_station_mode_waits_on_the_ground_for_takeoff_then_for_start():
     strategies = []
     bus.subscribe("/planner/strategy", lambda s: strategies.append(s)
                   if s.drone_state is DroneState.DRONE_HOVERING else None)
-    comm._good = MissionConfig().mission.regained_frames  # a good map (see the next test)
+    comm.executive._good = MissionConfig().mission.regained_frames  # a good map (see the next test)
     bus.publish("/slam/points", PointCloud(Header(0, 0, "map"), np.ones((5, 3))))
     bus.publish("/drone/image", _tiny_frame(0))  # camera alive: no tracking loss
     comm.tick(0)
@@ -197,7 +197,7 @@ def test_takeoff_resets_the_slam_and_start_waits_for_a_good_map(detail, reason, 
     run(t_bar, 30_000, good=True)
     assert len(asked) == 1 + m.nothing_retries  # the activating answer did not count
     assert comm.sm.state in (_S.LANDING, _S.LANDED) and comm.sm.reason is reason
-    assert comm.stop_reason == stop
+    assert comm.executive.stop_reason == stop
     gaps_s = np.diff(asked) * 1e-9
     assert np.all(gaps_s >= m.nothing_wait_s - 1e-9)  # the map had time to grow in between
 
@@ -215,12 +215,12 @@ def test_auto_start_sends_itself_takeoff_and_start_on_the_first_tick():
 def test_emergency_works_from_every_state(state):
     bus, comm, drone_cmds, results = make_comm(auto_start=False)
     bus.publish("/drone/navdata", nav(0))
-    comm.took_off = state is not _S.INITIALISING
+    comm.executive.took_off = state is not _S.INITIALISING
     comm.sm.state = state
     comm.request(_C.EMERGENCY, CommandSource.STATION)
     assert results[-1]["accepted"] is True
     assert comm.sm.state in (_S.LANDING, _S.LANDED)  # at once, not on the next tick
-    if comm.took_off and state is not _S.LANDED:
+    if comm.executive.took_off and state is not _S.LANDED:
         assert drone_cmds[-1] == "emergency"  # motors cut
     comm.tick(0)
     assert comm.sm.state in (_S.LANDING, _S.LANDED)
@@ -270,10 +270,10 @@ def test_command_without_token_is_refused_visibly_and_logged():
     assert reply["ok"] is False and "token" in reply["text"]
     assert logged[0][0] == "operator_command" and logged[0][1]["authorised"] is False
     assert logged[1][0] == "command_result" and logged[1][1]["accepted"] is False
-    assert not comm.took_off and drone_cmds == []
+    assert not comm.executive.took_off and drone_cmds == []
     ok = server.on_message(json.dumps({"type": "command", "command": "takeoff",
                                        "token": "secret"}), "viewer", "peer")
-    assert ok["ok"] is True and comm.took_off
+    assert ok["ok"] is True and comm.executive.took_off
     bad = server.on_message(json.dumps({"type": "command", "command": "fly"}), "operator", "p")
     assert bad["ok"] is False and "unknown command" in bad["text"]
     assert server.on_message(b"{not json", "operator", "p")["ok"] is False

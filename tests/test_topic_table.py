@@ -14,10 +14,12 @@ from monoexplore.mission.topics import mission_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "monoexplore"
-NODE_FILES = ("mission/nodes.py", "mission/communication.py", "station/tap.py")
+NODE_FILES = ("mission/nodes.py", "mission/communication.py", "mission/executive.py",
+              "station/tap.py")
 #: node class -> its role name in the table
 ROLES = {"DroneNode": "drone", "SlamNode": "slam", "FusionNode": "fusion",
          "ControlNode": "control", "CommunicationNode": "communication",
+         "MissionExecutive": "communication",  # its Publish actions, carried out by its node
          "ExplorationNode": "explore", "BlankViewNode": "perception",
          "FloorViewNode": "perception", "StationTap": "station"}
 #: the station's tap also subscribes every topic of these tables (in a comprehension)
@@ -78,7 +80,7 @@ def code_usage() -> tuple[dict[str, set[str]], dict[str, set[str]]]:
                     continue
                 name = n.func.attr if isinstance(n.func, ast.Attribute) else getattr(
                     n.func, "id", "")
-                if name == "publish":
+                if name in ("publish", "_publish"):  # _publish: the executive's action
                     for t in _topics(n.args[0], consts):
                         pubs.setdefault(t, set()).add(role)
                 elif name.startswith("subscribe"):
@@ -104,6 +106,7 @@ def test_the_scan_sees_the_wiring_it_must_see() -> None:
     assert "communication" in subs["/drone/image"]  # its liveness watch
     assert subs["/ground/command"] == {"communication", "station"}  # a named constant
     assert pubs["/cmd_vel"] == {"control"}
+    assert pubs["/mission/state"] == {"communication"}  # the executive's Publish actions
 
 
 @pytest.mark.parametrize("topic", sorted(mission_registry()))

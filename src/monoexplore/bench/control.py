@@ -182,7 +182,7 @@ def _run_until(mission: Any, scorer: _Scorer | None, seconds: float,
 
 
 def _land(mission: Any, scorer: _Scorer | None, timeout_s: float) -> bool:
-    if not mission.comm.user_land:
+    if not mission.comm.executive.user_land:
         mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
     _run_until(mission, scorer, timeout_s)
     return mission.comm.sm.state is MissionState.LANDED
@@ -240,7 +240,7 @@ def _fly_script(mission: Any, drone: Blindfold, scorer: _Scorer, script: Control
     end = mission.now_ns + int(script.square_timeout_s * 1e9)
     while mission.now_ns < end and comm.sm.state is not MissionState.LANDED:
         _tick(mission, scorer)
-        task = comm.task
+        task = comm.executive.task
         if task is not None and task is not seen_task:  # a new task: its segment
             seen_task, g = task, task.goal
             goal = np.array([g.x, g.y, g.z])
@@ -284,7 +284,7 @@ def _finish(out: dict, mission: Any, scorer: _Scorer, events: list[Event],
     out["events"] = dict(Counter(e.name for e in events))
     out["landed"] = _land(mission, scorer, script.land_timeout_s)
     out["collisions"] = scorer.probe.collisions
-    out["flight_time_s"] = round(mission.comm.flight_time_s(mission.now_ns), 2)
+    out["flight_time_s"] = round(mission.comm.executive.flight_time_s(mission.now_ns), 2)
     out["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     track = mission.slam_node.track_ms
     out["slam_track_ms_p50"] = float(np.median(track)) if len(track) else None

@@ -144,7 +144,7 @@ class LoadRun:
     server_connections_end: int  # after the viewers stopped (the stalled one stays)
     stalled_buffered_bytes: int | None
     stalled_buffer_bound_bytes: int | None
-    takeoff_sim_s: float | None  # simulated time of the take-off (comm.takeoff_ns)
+    takeoff_sim_s: float | None  # simulated time of the take-off (comm.executive.takeoff_ns)
     start_flight_s: float | None  # flight time at which START was accepted (None: never)
     final_phase: str
     keyframes: int
@@ -413,14 +413,14 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
             replies.append(f"{name}: {reply.get('text')}")
 
         command("takeoff")
-        _wait(lambda: comm.takeoff_ns is not None, 120, "taking off", fail)
-        wall0, cpu0, takeoff_ns = time.perf_counter(), _cpu_s(), comm.takeoff_ns
+        _wait(lambda: comm.executive.takeoff_ns is not None, 120, "taking off", fail)
+        wall0, cpu0, takeoff_ns = time.perf_counter(), _cpu_s(), comm.executive.takeoff_ns
         load0 = os.getloadavg()[0]
         start_flight_s: float | None = None
         wall_limit = 300.0 + 30.0 * spec.seconds  # a stuck mission must end the bench
         last_print = 0.0
         while True:
-            flight = comm.flight_time_s(mission.now_ns)
+            flight = comm.executive.flight_time_s(mission.now_ns)
             phase = comm.phase
             if (session.failure is not None or phase is OperatorPhase.LANDED
                     or flight >= spec.seconds):
@@ -430,7 +430,7 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
                 break
             if start_flight_s is None and phase is OperatorPhase.READY:
                 command("start")
-                start_flight_s = round(comm.flight_time_s(mission.now_ns), 2)
+                start_flight_s = round(comm.executive.flight_time_s(mission.now_ns), 2)
             if spec.progress and time.perf_counter() - last_print > 5.0:
                 last_print = time.perf_counter()
                 ms = [m for _, m in session.ticks[-250:]]
@@ -442,7 +442,7 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
             time.sleep(0.1)
         wall_s, cpu_s = time.perf_counter() - wall0, _cpu_s() - cpu0
         load1 = os.getloadavg()[0]
-        flight_s = comm.flight_time_s(mission.now_ns)
+        flight_s = comm.executive.flight_time_s(mission.now_ns)
         peak_rss = _peak_rss_mb()
         tick = TickStats.of(window_ticks(list(session.ticks), takeoff_ns, spec.seconds))
         sessions, viewer_cpu = clients.finish() if clients is not None else ({}, None)
@@ -470,7 +470,7 @@ def _fly(app: Any, session: Any, spec: RunSpec) -> LoadRun:
         stalled_buffer_bound_bytes=bound,
         takeoff_sim_s=None if takeoff_ns is None else round(takeoff_ns * 1e-9, 3),
         start_flight_s=start_flight_s, final_phase=comm.phase.value,
-        keyframes=len(mission.slam.map.keyframes), tracking_losses=comm.tracking_losses,
+        keyframes=len(mission.slam.map.keyframes), tracking_losses=comm.executive.tracking_losses,
         failure=session.failure, operator_replies=replies)
 
 

@@ -34,7 +34,8 @@ STAGES = ("physics_sensors", "image_transport", "rendering", "slam_tracking", "s
 _OWNER_STAGE = {
     "SlamNode": "slam_tracking", "FusionNode": "fusion", "ExplorationNode": "exploration",
     "FloorViewNode": "exploration", "BlankViewNode": "exploration", "Planner": "exploration",
-    "CommunicationNode": "mission", "ControlNode": "control", "DroneNode": "physics_sensors",
+    "CommunicationNode": "mission", "MissionExecutive": "mission", "ControlNode": "control",
+    "DroneNode": "physics_sensors",
     "McapRecorder": "recording", "Mission": "evaluation",
 }
 

@@ -208,10 +208,11 @@ def _progress(mission: Mission, wall0: float, end: str = "\r") -> None:
     occ = mission.planner.occupancy
     free_m2 = float(occ.known_free.sum()) * occ.geometry.resolution_m ** 2
     bat = comm.nav.msg.battery_pct if comm.nav.msg is not None else float("nan")
-    t = comm.flight_time_s(mission.now_ns)
+    t = comm.executive.flight_time_s(mission.now_ns)
     rtf = mission.now_ns * 1e-9 / max(time.perf_counter() - wall0, 1e-9)
     sys.stderr.write(f"[{t:6.1f} s] {comm.sm.state.value:26s} free {free_m2:5.1f} m2  "
-                     f"losses {comm.tracking_losses}  battery {bat:5.1f} %  x{rtf:.2f}   {end}")
+                     f"losses {comm.executive.tracking_losses}"
+                     f"  battery {bat:5.1f} %  x{rtf:.2f}   {end}")
     sys.stderr.flush()
 
 
@@ -237,13 +238,14 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
     last_print, next_grid = 0.0, 0.0
     m = mission.config.mission
     while mission.comm.sm.state is not MissionState.LANDED:
-        if stop.requested and not mission.comm.user_land:  # the operator's LAND, from the CLI
+        # the operator's LAND, from the CLI
+        if stop.requested and not mission.comm.executive.user_land:
             mission.comm.request(OperatorCommand.LAND, CommandSource.CLI)
         mission.tick()
         with mission.profile.stage("evaluation"):
             truth.sample(mission.now_ns, mission.estimated_xyz(), mission.comm.sm.state.value)
-        t = mission.comm.flight_time_s(mission.now_ns)
-        if mission.comm.takeoff_ns is not None and t >= next_grid:
+        t = mission.comm.executive.flight_time_s(mission.now_ns)
+        if mission.comm.executive.takeoff_ns is not None and t >= next_grid:
             next_grid += m.coverage_sample_s
             h = Header(0, mission.now_ns, "map")
             with mission.profile.stage("evaluation"):  # recorded too: `score` reads them
@@ -252,7 +254,7 @@ def fly(mission: Mission, stop: _Stop, truth: TruthLog, progress: bool, wall0: f
             last_print = time.perf_counter()
             _progress(mission, wall0)
         if mission.now_ns * 1e-9 > sim_limit_s:
-            mission.comm.user_land = True
+            mission.comm.executive.user_land = True
     if progress:
         _progress(mission, wall0, end="\n")
         sn = mission.slam_node
@@ -394,7 +396,7 @@ def _emergency_landing(mission: Mission, timeout_s: float = 20.0) -> str:
             if states and states[-1] in (FlightState.LANDED, FlightState.CRASHED,
                                          FlightState.EMERGENCY):
                 break
-    mission.comm.touchdown_ns = mission.comm.touchdown_ns or mission.now_ns
+    mission.comm.executive.touchdown_ns = mission.comm.executive.touchdown_ns or mission.now_ns
     return "emergency landing"
 
 
@@ -407,12 +409,14 @@ def _record(mission: Mission, room_name: str, seed: int, strategy: str, wall_s: 
     return RunRecord(
         room_name=room_name, seed=seed, strategy=strategy,
         outcome=_OUTCOMES[reason],
-        flight_time_s=comm.flight_time_s(mission.now_ns), wall_time_s=wall_s,
+        flight_time_s=comm.executive.flight_time_s(mission.now_ns), wall_time_s=wall_s,
         grids=mission.grids, final_grid=planner.occupancy_msg(Header(0, mission.now_ns, "map")),
         visited_mask=planner.visited.visited.copy(), targets_xy=np.array(mission.targets),
-        est_scale=st.scale, slam_cams=mission.slam_cams, tracking_losses=comm.tracking_losses,
-        recoveries=comm.recoveries, slam_track_ms=mission.slam_node.track_ms,
+        est_scale=st.scale, slam_cams=mission.slam_cams,
+        tracking_losses=comm.executive.tracking_losses,
+        recoveries=comm.executive.recoveries, slam_track_ms=mission.slam_node.track_ms,
         planner_ms=list(planner.decision_ms), keyframes=snap.n_keyframes,
-        map_points=snap.n_points, takeoff_ns=comm.takeoff_ns,
-        stop_reason=comm.stop_reason,  # None (a crash in the loop): the report uses the outcome
-        unscaled_flight_s=float(comm.unscaled_flight_s))
+        map_points=snap.n_points, takeoff_ns=comm.executive.takeoff_ns,
+        # None (a crash in the loop): the report uses the outcome
+        stop_reason=comm.executive.stop_reason,
+        unscaled_flight_s=float(comm.executive.unscaled_flight_s))

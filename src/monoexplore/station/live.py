@@ -182,7 +182,7 @@ class LiveSession:
         st = m.fusion.current(now)
         ticks = np.array(self.tick_ms) if self.tick_ms else np.zeros(1)
         self._probe = {
-            "flight_time_s": round(m.comm.flight_time_s(now), 1),
+            "flight_time_s": round(m.comm.executive.flight_time_s(now), 1),
             "sim_time_s": round(now * 1e-9, 2),
             "keyframes": len(m.slam.map.keyframes),
             "scale": pl._finite(st.scale), "scale_accuracy": pl._finite(st.scale_accuracy),
@@ -190,7 +190,8 @@ class LiveSession:
             "ekf_speed_mps": pl._finite(float(np.hypot(*st.velocity[:2]))),
             "tick_ms_p50": round(float(np.median(ticks)), 2),
             "tick_ms_max": round(float(ticks.max()), 2),
-            "tracking_losses": m.comm.tracking_losses, "recoveries": m.comm.recoveries}
+            "tracking_losses": m.comm.executive.tracking_losses,
+            "recoveries": m.comm.executive.recoveries}
         self._record_probe(now)
 
     def _record_probe(self, now_ns: int) -> None:
@@ -218,7 +219,7 @@ class LiveSession:
         """Land through the same command path as the buttons (Ctrl-C), then finish the file."""
         comm = getattr(getattr(self, "mission", None), "comm", None)
         alive = self._thread is not None and self._thread.is_alive()
-        if comm is not None and alive and comm.took_off and (
+        if comm is not None and alive and comm.executive.took_off and (
                 comm.sm.state is not MissionState.LANDED):
             self.submit(CommandRequest(OperatorCommand.LAND, CommandSource.CLI))
             t_end = time.perf_counter() + timeout_s
