@@ -292,3 +292,20 @@ def test_brightening_lets_the_corners_of_a_dark_textured_view_through() -> None:
 
     assert n_corners(brighten(dark, c.exposure_target_mean, c.exposure_max_gain)) > 2 * max(
         1, n_corners(dark))
+
+
+def test_sample_is_opencv_bilinear_remap_with_separate_maps() -> None:
+    """``sample`` hands OpenCV one two-channel map; it must give exactly the samples of the
+    reference form (separate x and y maps), inside the image, on its border and outside it
+    (replicated), and exactly the bilinear value at a known point."""
+    rng = np.random.default_rng(3)
+    img = rng.uniform(0, 255, (60, 80)).astype(np.float32)
+    coords = np.concatenate([rng.uniform(-5, 85, (7, 49, 1)), rng.uniform(-5, 65, (7, 49, 1))],
+                            axis=2).astype(np.float32)
+    ref = cv2.remap(img, np.ascontiguousarray(coords[..., 0]),
+                    np.ascontiguousarray(coords[..., 1]), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
+    assert np.array_equal(sample(img, coords), ref)
+    flat = np.ones((4, 4), np.float32) * np.arange(4, dtype=np.float32)  # value = x
+    assert sample(flat, np.array([[[1.5, 2.0]]], np.float32))[0, 0] == pytest.approx(1.5)
+    assert sample(img, np.zeros((0, 49, 2), np.float32)).shape == (0, 49)

@@ -9,6 +9,7 @@ zero-mean normalised cross-correlation (ZNCC) of template and image patch.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -22,13 +23,24 @@ def patch_grid(size: int) -> np.ndarray:
     return np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
 
 
+@functools.lru_cache(maxsize=16)
+def _grid32(size: int) -> np.ndarray:
+    """:func:`patch_grid` as float32, built once per size (read-only: every frame's templates
+    and alignments share it)."""
+    g = patch_grid(size).astype(np.float32)
+    g.flags.writeable = False
+    return g
+
+
 def sample(img: np.ndarray, coords: np.ndarray) -> np.ndarray:
     """Bilinear samples of ``img`` at ``coords`` (..., P, 2) -> (..., P) float32."""
     shape = coords.shape[:-1]
     if coords.size == 0:
         return np.zeros(shape, np.float32)
-    c = coords.reshape(-1, shape[-1], 2).astype(np.float32)
-    out = cv2.remap(img, c[..., 0], c[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    # one two-channel float map (CV_32FC2): the same samples as separate x and y maps
+    # (tests/test_slam_components.py), without splitting the coordinates into two copies
+    c = np.ascontiguousarray(coords.reshape(-1, shape[-1], 2), dtype=np.float32)
+    out = cv2.remap(img, c, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out.astype(np.float32, copy=False).reshape(shape)
 
 
@@ -58,7 +70,7 @@ def warped_template_coords(centre: np.ndarray, A: np.ndarray, size: int) -> np.n
 
     ``A`` (N, 2, 2) maps an offset in *current* search-level pixels to source-level pixels (the
     affine warp of PTAM); the extra one-pixel rim gives central-difference gradients."""
-    g = patch_grid(size + 2).astype(np.float32)
+    g = _grid32(size + 2)
     A32 = A.astype(np.float32)
     c = centre.astype(np.float32)[:, None, :]
     return c + g[None, :, 0:1] * A32[:, None, :, 0] + g[None, :, 1:2] * A32[:, None, :, 1]
@@ -112,24 +124,31 @@ def align(
     Returns the positions (N, 2), their ZNCC scores (N,) and an ok mask (converged, inside,
     moved less than ``max_shift``). Converged points drop out of the iteration, so the cost
     follows the hard cases only."""
-    grid = patch_grid(round(np.sqrt(tpl.T0.shape[1]))).astype(np.float32)
+    grid = _grid32(round(np.sqrt(tpl.T0.shape[1])))
     pos = start.astype(np.float32).copy()
     step = np.full(len(pos), np.inf, np.float32)
     active = np.flatnonzero(tpl.valid)
+    # the active points' own arrays, compacted only when some of them drop out
+    p, p0 = pos[active], start[active]
+    T0, Jx, Jy, Hi, norm = (tpl.T0[active], tpl.Jx[active], tpl.Jy[active], tpl.H_inv[active],
+                            tpl.norm[active])
     for _ in range(iterations):
         if len(active) == 0:
             break
-        I = sample(img, pos[active, None, :] + grid[None])
+        I = sample(img, p[:, None, :] + grid[None])
         I -= I.mean(1, keepdims=True)
-        ratio = tpl.norm[active] / np.maximum(np.sqrt((I * I).sum(1)), 1e-9)
-        e = I * ratio[:, None] - tpl.T0[active]  # gain-normalised error
-        bx, by = (tpl.Jx[active] * e).sum(1), (tpl.Jy[active] * e).sum(1)
-        Hi = tpl.H_inv[active]
+        ratio = norm / np.maximum(np.sqrt((I * I).sum(1)), 1e-9)
+        e = I * ratio[:, None] - T0  # gain-normalised error
+        bx, by = (Jx * e).sum(1), (Jy * e).sum(1)
         dp = np.stack([Hi[:, 0, 0] * bx + Hi[:, 0, 1] * by, Hi[:, 1, 0] * bx + Hi[:, 1, 1] * by], 1)
-        pos[active] -= dp
-        step[active] = np.sqrt((dp * dp).sum(1))
-        far = np.abs(pos[active] - start[active]).max(1) > max_shift
-        active = active[(step[active] >= tol) & ~far]
+        p = p - dp
+        pos[active] = p
+        s = np.sqrt((dp * dp).sum(1))
+        step[active] = s
+        keep = (s >= tol) & ~(np.abs(p - p0).max(1) > max_shift)
+        if not keep.all():
+            active, p, p0 = active[keep], p[keep], p0[keep]
+            T0, Jx, Jy, Hi, norm = T0[keep], Jx[keep], Jy[keep], Hi[keep], norm[keep]
     score = zncc(sample(img, pos[:, None, :] + grid[None]), tpl.T0, tpl.norm)
     moved = np.linalg.norm(pos - start, axis=1)
     ok = tpl.valid & inside(pos, lo, hi, grid.max() + 1.0) & (moved <= max_shift) & (step < 0.5)

@@ -116,11 +116,14 @@ class Tracker:
         A = vis.A0[sel] * (2.0 ** (search_level - tpl_level))[:, None, None]
         ext = np.zeros((len(sel), (size + 2) ** 2), np.float32)
         kf_of = view.source_kf[vis.idx[sel]]
-        for kid in np.unique(kf_of):
-            g = np.flatnonzero(kf_of == kid)
-            mosaic = view.keyframes[int(kid)].mosaic
-            centre = mosaic.to_mosaic(view.source_px[vis.idx[sel[g]]], tpl_level[g])
-            ext[g] = sample(mosaic.image, warped_template_coords(centre, A[g], size))
+        src_px = view.source_px[vis.idx[sel]]
+        centre = np.empty((len(sel), 2))
+        groups = [(int(kid), np.flatnonzero(kf_of == kid)) for kid in np.unique(kf_of)]
+        for kid, g in groups:  # each point's centre in its keyframe's mosaic ...
+            centre[g] = view.keyframes[kid].mosaic.to_mosaic(src_px[g], tpl_level[g])
+        coords = warped_template_coords(centre, A, size)  # ... its warped patch, all at once
+        for kid, g in groups:  # one remap per keyframe
+            ext[g] = sample(view.keyframes[kid].mosaic.image, coords[g])
         return templates_from_samples(ext, size)
 
     # --- stages ---
