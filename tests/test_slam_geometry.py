@@ -103,6 +103,25 @@ def test_so3_log_inverts_exp(v: np.ndarray) -> None:
     assert np.allclose(so3_exp(so3_log(R)), R, atol=1e-9)
 
 
+@given(vec3, st.floats(1e-6, 0.02))
+def test_so3_log_matches_scipy_up_to_and_near_pi(v: np.ndarray, short: float) -> None:
+    """Against a library reference (SciPy's ``Rotation.as_rotvec``), over every angle and
+    especially within 0.02 rad of pi, where the antisymmetric part has lost its digits (a
+    rotation of pi - 1e-3 came back 1.5e-9 off before the symmetric-part branch)."""
+    from scipy.spatial.transform import Rotation
+
+    n = np.linalg.norm(v)
+    if n < 1e-6:
+        return
+    for angle in (min(n, np.pi - 1e-3), np.pi - short):
+        phi = v / n * angle
+        R = Rotation.from_rotvec(phi).as_matrix()
+        assert np.allclose(so3_log(R), Rotation.from_matrix(R).as_rotvec(), atol=1e-9)
+        assert np.allclose(so3_exp(so3_log(R)), R, atol=1e-12)
+    R_pi = Rotation.from_rotvec(v / n * np.pi).as_matrix()  # at pi itself the sign is free
+    assert np.allclose(so3_exp(so3_log(R_pi)), R_pi, atol=1e-12)
+
+
 @given(vec3, st.floats(0.0, 1.0))
 def test_scaled_motion_interpolates_rotation_angle(v: np.ndarray, f: float) -> None:
     v = v / max(np.linalg.norm(v), 1e-9) * min(np.linalg.norm(v), 3.0)

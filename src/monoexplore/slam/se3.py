@@ -42,10 +42,17 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     if theta < 1e-8:
         return 0.5 * w
-    if np.pi - theta < 1e-6:  # near pi: axis from the symmetric part
-        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) / 2.0, 0.0))
-        axis *= np.where(np.sign(w) == 0, 1.0, np.sign(w))
-        return theta * axis / np.linalg.norm(axis)
+    if np.pi - theta < 1e-2:
+        # near pi the antisymmetric part w (2 sin(theta) a) is small and has lost digits: the
+        # axis comes from the symmetric part, (R + R^T)/2 - cos I = (1 - cos) a a^T, through
+        # its largest column, its sign from w, the angle from atan2 (arccos is flat here)
+        B = 0.5 * (R + R.T) - cos * np.eye(3)
+        k = int(np.argmax(np.diag(B)))
+        axis = B[:, k] / np.sqrt(max(B[k, k], 1e-300))
+        axis /= np.linalg.norm(axis)
+        if axis @ w < 0:
+            axis = -axis
+        return float(np.arctan2(0.5 * np.linalg.norm(w), cos)) * axis
     return theta / (2.0 * np.sin(theta)) * w
 
 
