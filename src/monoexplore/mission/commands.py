@@ -6,7 +6,7 @@ all publish a :class:`CommandRequest` on ``/ground/command`` (a logged topic, so
 with a :class:`CommandResult` on the same topic. Both travel as ``Event`` messages (a type the
 recorder already maps to ROS 2), converted with ``to_event`` / ``from_event``.
 
-Acceptance rules (applied by ``CommunicationNode``; see :func:`command_verdict`):
+Acceptance rules (applied by ``MissionExecutive.command``; see :func:`command_verdict`):
 
 | command | accepted when | effect |
 |---|---|---|
