@@ -48,8 +48,7 @@ def so3_log(R: np.ndarray) -> np.ndarray:
         # its largest column, its sign from w, the angle from atan2 (arccos is flat here)
         B = 0.5 * (R + R.T) - cos * np.eye(3)
         k = int(np.argmax(np.diag(B)))
-        axis = B[:, k] / np.sqrt(max(B[k, k], 1e-300))
-        axis /= np.linalg.norm(axis)
+        axis = B[:, k] / np.linalg.norm(B[:, k])
         if axis @ w < 0:
             axis = -axis
         return float(np.arctan2(0.5 * np.linalg.norm(w), cos)) * axis
