@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 from monoexplore.errors import MonoexploreError
 from monoexplore.messages import Event, Header
+from monoexplore.mission.events import DRONE_COMMAND
 from monoexplore.mission.state_machine import MissionState
 
 GROUND_COMMAND = "/ground/command"
 REQUEST, RESULT = "operator_command", "command_result"
-DRONE_COMMAND = "drone_command"  # the communication node -> the drone node, on /events
 
 
 class OperatorCommand(enum.Enum):

@@ -105,9 +105,12 @@ class CommunicationNode:
             self._auto_sent = True
             self.request(OperatorCommand.TAKEOFF, CommandSource.AUTO)
             self.request(OperatorCommand.START, CommandSource.AUTO)
-        self._carry_out(ex.guard(self.inputs(now_ns)), now_ns)
-        # read again: a guard may have relocated the estimate
-        self._carry_out(ex.act(self.inputs(now_ns)), now_ns)
+        inputs = self.inputs(now_ns)
+        guarded = ex.guard(inputs)
+        if guarded:  # carried out, then read again: a guard may have relocated the estimate
+            self._carry_out(guarded, now_ns)
+            inputs = self.inputs(now_ns)
+        self._carry_out(ex.act(inputs), now_ns)
         return ex.sm.state
 
     def _carry_out(self, actions: list[Action], now_ns: int) -> None:

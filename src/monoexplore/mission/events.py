@@ -15,3 +15,6 @@ DISTURBANCE_ENGAGED = "disturbance_engaged"
 DISTURBANCE_RELEASED = "disturbance_released"
 NAVDATA_CORRECTED = "navdata_corrected"  # (issue 14) velocities replaced by the spike guard
 FRAME_REJECTED = "frame_rejected"  # (issue 14) the SLAM refused a frame: dropped
+DRONE_COMMAND = "drone_command"  # the communication node -> the drone node (a DroneCommand)
+POSE_INCONSISTENT_EVENT = "pose_inconsistent"  # (issue 11) the pose moved unlike the odometry
+LANDING_TO_FLOOR = "landing_to_floor"  # (issue 11) over a raised surface: fly back, then land

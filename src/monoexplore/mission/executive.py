@@ -51,8 +51,10 @@ from monoexplore.mission.events import (
     BLANK_VIEW_CONFLICT,
     BLIND_TURN,
     BLIND_TURN_END,
+    LANDING_TO_FLOOR,
     LOOK_FAILED,
     NOTHING_TO_EXPLORE,
+    POSE_INCONSISTENT_EVENT,
     SLAM_RESET,
     TASK_FAILED,
 )
@@ -72,8 +74,6 @@ _E, _S = MissionEvent, MissionState
 #: rescale, a new map or a restored alignment must not move the drone's pose: see
 #: mission/consistency.py)
 _POSE_JUMPS = frozenset({FusionEvent.RELOCATED})
-POSE_INCONSISTENT_EVENT = "pose_inconsistent"
-LANDING_TO_FLOOR = "landing_to_floor"  # (issue 11) over a raised surface: fly back, then land
 _ON_GROUND = (FlightState.LANDED, FlightState.CRASHED)
 
 
@@ -284,8 +284,7 @@ class MissionExecutive:
     def _event(self, name: str, detail: dict | None = None) -> Event:
         return Event(self._header(), name, dict(detail or {}))
 
-    def _hold_at(self, wp: Waypoint, now_ns: int, climb: float | None = None,
-                 hover_xy: bool = False) -> None:
+    def _hold_at(self, wp: Waypoint, climb: float | None = None, hover_xy: bool = False) -> None:
         self._do(Hold(wp, climb, hover_xy))
 
     def _send(self, cmd: CmdVel) -> None:
@@ -439,7 +438,7 @@ class MissionExecutive:
                 self._land_now(now_ns)
             else:
                 g = self._land_goal
-                self._hold_at(g, now_ns)
+                self._hold_at(g)
                 self._publish("/events", self._event(LANDING_TO_FLOOR, {
                     "x": round(g.x, 3), "y": round(g.y, 3),
                     "surface_m": round(float(self._i.state.ground_elevation_m),
@@ -489,7 +488,7 @@ class MissionExecutive:
     def _hold_here(self, now_ns: int) -> None:
         st = self._i.state
         self._hold = Waypoint(*st.position, st.yaw)
-        self._hold_at(self._hold, now_ns)
+        self._hold_at(self._hold)
 
     def _untrusted_too_long(self, now_ns: int) -> bool:
         """(ours, issue 11) Recovery states that keep restarting each other without ever
@@ -614,7 +613,7 @@ class MissionExecutive:
                 self._send(a.cmd)
             elif isinstance(a, HoldPosition):  # on a map without a trusted scale yet, x, y
                 # are held on navdata odometry (a rescale can move the fused pose by metres)
-                self._hold_at(a.target, now_ns, hover_xy=not self.scale_ok(now_ns))
+                self._hold_at(a.target, hover_xy=not self.scale_ok(now_ns))
         nav = self._i.nav
         if nav is not None and nav.state in (FlightState.HOVERING, FlightState.FLYING):
             self._airborne_once = True
@@ -778,7 +777,7 @@ class MissionExecutive:
             self._publish("/events", self._event(TASK_FAILED, {"x": g.x, "y": g.y}))
             self._fire(_E.TASK_ABANDONED, now_ns)
         else:
-            self._hold_at(wp, now_ns)
+            self._hold_at(wp)
 
     def _recovering(self, now_ns: int) -> None:
         st = self._i.state
@@ -808,14 +807,14 @@ class MissionExecutive:
             # matrix on 78eb6be) -- the lesson of the scale recovery's hold (hover_xy)
             if self._recovery_hold is None:
                 self._recovery_hold = Waypoint(*st.position, st.yaw)
-            self._hold_at(self._recovery_hold, now_ns, hover_xy=True)
+            self._hold_at(self._recovery_hold, hover_xy=True)
         elif wp is None:  # HOVER: the thesis's sudden hover, the firmware braking with its
             # whole tilt (an odometry hold there brakes with the PID's damping: a drone lost
             # while flying at an obstacle touched it 0.7 s later, airlab, fix validation)
             self._do(Hover())
         else:
             self._recovery_hold = None
-            self._hold_at(wp, now_ns)
+            self._hold_at(wp)
 
     def _rescaling(self, now_ns: int) -> None:
         """SCALE_RECOVERY: hold and excite vertically until the scale is trusted (or land).
@@ -863,7 +862,7 @@ class MissionExecutive:
             self._end_blind(now_ns, regained=False)
             self._reinit_or(_E.SCALE_RECOVERY_FAILED, now_ns, moves=rec.moves)
         elif wp is not None:  # height on the altimeter, x, y on navdata odometry
-            self._hold_at(wp, now_ns, rec.climb(height), hover_xy=True)
+            self._hold_at(wp, rec.climb(height), hover_xy=True)
 
     def _landing(self, now_ns: int) -> None:
         m = self.cfg.mission

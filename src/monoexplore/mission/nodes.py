@@ -57,7 +57,7 @@ from monoexplore.messages import (
     SlamReport,
     Strategy,
 )
-from monoexplore.mission.commands import DRONE_COMMAND, DroneAction, DroneCommand
+from monoexplore.mission.commands import DroneAction, DroneCommand
 from monoexplore.mission.config import FaultConfig
 from monoexplore.mission.events import (  # noqa: F401 (re-exported: the nodes' event names)
     BLANK_VIEW_CONFLICT,
@@ -65,6 +65,7 @@ from monoexplore.mission.events import (  # noqa: F401 (re-exported: the nodes' 
     BLIND_TURN_END,
     DISTURBANCE_ENGAGED,
     DISTURBANCE_RELEASED,
+    DRONE_COMMAND,
     DRONE_LINK,
     FAULT,
     FRAME_REJECTED,

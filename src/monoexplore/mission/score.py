@@ -36,8 +36,9 @@ from monoexplore.eval.metrics import EvaluationError, path_length_m, world_to_ma
 from monoexplore.eval.report import atomic_write, load_report, write_report
 from monoexplore.eval.trajectory import read_tum
 from monoexplore.messages import Event, GridCells, OccupancyGrid, PoseStamped
-from monoexplore.mission.commands import DRONE_COMMAND, DroneAction, DroneCommand
+from monoexplore.mission.commands import DroneAction, DroneCommand
 from monoexplore.mission.evaluation import visited_grid
+from monoexplore.mission.events import DRONE_COMMAND
 from monoexplore.viz.map_figure import save_coverage_plot, save_map_figure
 from monoexplore.world.geometry import distance_to_surfaces
 from monoexplore.world.room import Room
