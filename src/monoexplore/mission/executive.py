@@ -159,8 +159,9 @@ class MissionExecutive:
     (:class:`TickInputs`); it answers with :data:`Action` values for the node to carry out, in
     order. A tick is two pure steps, :meth:`guard` then :meth:`act`: a guard may relocate the
     estimate (the pose-consistency check), and the state behaviour after it must read the
-    relocated pose, so the node carries out the guard's actions and reads the estimate again
-    in between (:meth:`step` runs both on one set of inputs, for tests)."""
+    relocated pose, so when the guard answers with actions the node carries them out and
+    reads the inputs again in between (:meth:`step` runs both on one set of inputs, for
+    tests)."""
 
     def __init__(self, config: MissionConfig) -> None:
         self.cfg = config
